@@ -55,8 +55,9 @@ def ceilings(
         outs = run_batch(model, jobs)
         for out in outs:
             s = reconstruct(
-                out.offsets, out.curvatures, grid.roots, model.bust, params, phase_seed=grid.cells
-            )
+                out.positions, out.curvature_map, grid.roots, model.bust, params,
+                phase_seed=grid.cells, threads=threads, cells=out.cells,
+            )  # fmt: skip
             FORMATS[fmt].dumps(s)
         return len(outs)
 

@@ -50,6 +50,10 @@ RUN (getent group hairnet || groupadd --system --gid 10001 hairnet) \
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=deps /src /app
 WORKDIR /app
+# numba compiles the reconstruction kernel once, here, into a cache the service user can read
+ENV NUMBA_CACHE_DIR=/var/cache/hairnet-numba
+RUN python3 -c "from service.reconstruct.refine import warm_up; warm_up()" \
+ && chmod -R a+rwX "${NUMBA_CACHE_DIR}"
 USER 10001:10001
 EXPOSE 8000
 STOPSIGNAL SIGTERM

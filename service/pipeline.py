@@ -162,13 +162,15 @@ async def run_jobs(runtime: Runtime, jobs: list[StrandJob], deadline: float) -> 
 def finish(runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool) -> np.ndarray:
     """Network output → final strands (n, 100, 3) float32 metres (paper §3.4)."""
     return reconstruct(
-        out.offsets,
-        out.curvatures,
+        out.positions,
+        out.curvature_map,
         grid.roots,
         runtime.model.bust,
         runtime.params,
         refine=refine,
         phase_seed=grid.cells,
+        threads=int(runtime.cpu.total_tokens) if runtime.cpu else 1,
+        cells=out.cells,
     )
 
 

@@ -20,6 +20,7 @@ from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
 from .metrics import Metrics
+from .reconstruct import refine
 from .reconstruct.density import GridCache
 from .reconstruct.refine import RefineParams
 from .schemas import DEFAULT_STRANDS
@@ -102,7 +103,8 @@ class Runtime:
         return rt
 
     async def warm_up(self) -> None:
-        """One batch through every graph at the default density (first runs are slow)."""
+        """One batch through every graph at the default density, and the reconstruction kernel
+        (first runs are slow)."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
         image = np.zeros(IMAGE_SHAPE, np.float32)
@@ -110,6 +112,7 @@ class Runtime:
         deadline = time.monotonic() + max(self.settings.request_timeout_s, 60.0)
         jobs = [StrandJob(image=image, grid=grid)] * min(2, self.settings.max_batch)
         await self.batcher.submit_many(jobs, deadline)
+        await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:

@@ -46,10 +46,12 @@ def dumps(strands: Strands) -> bytes:
         raise ValueError("too many points for a .data file (int32 counts)")
     if n and (counts == counts[0]).all():  # uniform length: one row of words per strand
         p = int(counts[0])
-        rows = np.empty((n, 1 + 3 * p), _F32)
+        words = np.empty(1 + n * (1 + 3 * p), _F32)  # one buffer: each copy of 36 MB costs
+        words.view(_I32)[0] = n  # ~25 ms of fresh-page faults here
+        rows = words[1:].reshape(n, 1 + 3 * p)
         rows.view(_I32)[:, 0] = p
         rows[:, 1:] = points.reshape(n, 3 * p)
-        return np.array([n], _I32).tobytes() + rows.tobytes()
+        return words.tobytes()
     # words: [n, p_0, xyz_0..., p_1, xyz_1..., ...]; headers sit at 1 + i + 3·(p_0..p_{i-1})
     header_at = 1 + np.arange(n) + 3 * (np.cumsum(counts) - counts)
     words = np.empty(1 + n + 3 * len(points), _F32)

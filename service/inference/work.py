@@ -33,14 +33,32 @@ class StrandJob:
 
 @dataclass
 class StrandOutput:
-    """latent : (D,) float32; offsets : (n, 100, 3) float32 metres from the root;
-    curvatures : (n, 100) float32 metres; timings : stage → seconds of the shared runs."""
+    """One job's results, the strands in the strand decoder's own layout (no gather copy).
+
+    latent : (D,) float32
+    positions : (300, H·W) float32 metres from the root; row 3j + axis holds point j
+    curvature_map : (100, H·W) float32 metres
+    cells : (n,) int64, the columns of the requested strands (the grid's cells)
+    timings : stage → seconds of the shared runs
+    """
 
     latent: np.ndarray
-    offsets: np.ndarray | None = None
-    curvatures: np.ndarray | None = None
+    positions: np.ndarray | None = None
+    curvature_map: np.ndarray | None = None
+    cells: np.ndarray | None = None
     timings: dict[str, float] = field(default_factory=dict)
     batch_size: int = 1
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(n, 100, 3) float32 metres from the root, gathered."""
+        pos = self.positions[:, self.cells]  # (300, n)
+        return np.ascontiguousarray(pos.reshape(POINTS, 3, -1).transpose(2, 0, 1))
+
+    @property
+    def curvatures(self) -> np.ndarray:
+        """(n, 100) float32 metres, gathered."""
+        return np.ascontiguousarray(self.curvature_map[:, self.cells].T)
 
 
 def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
@@ -83,14 +101,9 @@ def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
                 timings["upsample"] += t1 - t0
                 timings["strand_decoder"] += t2 - t1
                 for g, i in enumerate(chunk):
-                    cells = jobs[i].grid.cells
-                    pos = positions[g].reshape(3 * POINTS, h * w)[:, cells]  # (300, n)
-                    outputs[i].offsets = np.ascontiguousarray(
-                        pos.reshape(POINTS, 3, -1).transpose(2, 0, 1)
-                    )  # (n, 100, 3)
-                    outputs[i].curvatures = np.ascontiguousarray(
-                        curvatures[g].reshape(POINTS, h * w)[:, cells].T
-                    )  # (n, 100)
+                    outputs[i].positions = positions[g].reshape(3 * POINTS, h * w)
+                    outputs[i].curvature_map = curvatures[g].reshape(POINTS, h * w)
+                    outputs[i].cells = jobs[i].grid.cells
     for out in outputs:
         out.timings = dict(timings)
     return outputs

@@ -6,19 +6,15 @@ import numpy as np
 import pytest
 
 from hairnet.bust import Bust
+from hairnet.collide import colliders, push_point
 from hairnet.scalp import cell_centres, grid_scalp, roots_at
-from hairnet.strands import curvature
+from hairnet.strands import curvature, parallel_frames, smooth
+from service.reconstruct import kernels
 from service.reconstruct.density import GridCache, bilinear_matrix, grid_side, upsample
-from service.reconstruct.refine import (
-    RefineParams,
-    absolute,
-    curl_detail,
-    frames,
-    push_out,
-    reconstruct,
-)
+from service.reconstruct.refine import RefineParams, reconstruct, refine_with_radius
 
 BUST = Bust()
+FAR = Bust(ellipsoids=BUST.ellipsoids + [100.0, 0, 0, 0, 0, 0])  # nothing to push out of
 
 
 @pytest.fixture(scope="module")
@@ -81,61 +77,129 @@ def _hanging(n=50, p=100, seed=0):
     return offsets.astype(np.float32), roots
 
 
-def test_absolute_pins_roots():
+def _absolute(offsets, roots):
+    s = offsets + roots[:, None]
+    s[:, 0] = roots
+    return s
+
+
+def test_without_refinement_strands_are_root_plus_offset():
     offsets, roots = _hanging()
-    offsets[:, 0] = 0.3
-    s = absolute(offsets, roots)
+    offsets[:, 0] = 0.3  # whatever the net says for point 0, the root is the table's
+    s = reconstruct(offsets, offsets[..., 0], roots, FAR, RefineParams(), refine=False)
     np.testing.assert_array_equal(s[:, 0], roots)
-    np.testing.assert_allclose(s[:, 5], offsets[:, 5] + roots, atol=1e-6)
+    np.testing.assert_allclose(s[:, 1:], offsets[:, 1:] + roots[:, None], atol=1e-6)
 
 
-def test_frames_are_orthonormal_and_normal_to_the_tangent():
+def test_smoothing_matches_the_core_smooth():
     offsets, roots = _hanging()
-    s = absolute(offsets, roots)
-    n, b = frames(s)
-    t = np.gradient(s.astype(np.float64), axis=1)
-    t /= np.linalg.norm(t, axis=-1, keepdims=True)
-    assert np.abs((n * t).sum(-1))[:, 1:-1].max() < 1e-3
-    assert np.abs((n * b).sum(-1)).max() < 1e-5
-    np.testing.assert_allclose(np.linalg.norm(b, axis=-1), 1, atol=1e-5)
+    params = RefineParams(smooth_sigma=1.5, curl_threshold=1.0)  # no curl
+    s = reconstruct(offsets, np.zeros(offsets.shape[:2]), roots, FAR, params)
+    np.testing.assert_allclose(s, smooth(_absolute(offsets, roots), 1.5), atol=1e-6)
+
+
+def test_frames_match_the_core_parallel_frames():
+    offsets, roots = _hanging()
+    strand = _absolute(offsets, roots)[3].astype(np.float64)  # (p, 3)
+    p = len(strand)
+    t, normal = np.empty((3, p)), np.empty((3, p))
+    kernels.parallel_frames(np.ascontiguousarray(strand.T), t, normal, np.empty((4, p)),
+                            np.empty((4, p)))  # fmt: skip
+    t_ref, n_ref, _ = parallel_frames(strand[None])
+    np.testing.assert_allclose(t.T, t_ref[0], atol=1e-9)
+    np.testing.assert_allclose(normal.T, n_ref[0], atol=1e-9)
+
+
+def test_polynomial_cos_sin():
+    x = np.linspace(0, np.pi / 2, 1001)
+    c, s = np.array([kernels._cos_sin(v) for v in x]).T
+    assert np.abs(c - np.cos(x)).max() < 1e-7 and np.abs(s - np.sin(x)).max() < 1e-7
 
 
 def test_curl_detail_adds_the_missing_curvature():
     offsets, roots = _hanging()
-    s = absolute(offsets, roots)
-    own = curvature(s)
+    own = curvature(_absolute(offsets, roots))
     target = own + 0.002  # ask for more curvature everywhere
     target[:, [0, -1]] = 0
-    params = RefineParams(curl_threshold=0.0005, curl_period=0.03)
-    curled, radius = curl_detail(s, target, params)
+    params = RefineParams(smooth_sigma=0, curl_threshold=0.0005, curl_period=0.03)
+    curled, radius = refine_with_radius(offsets, target, roots, FAR, params)
     assert (radius > 0).mean() > 0.5 and radius.max() <= params.curl_max_radius
     gained = curvature(curled)[:, 20:80].mean() - own[:, 20:80].mean()
     assert 0.0005 < gained < 0.006
-    np.testing.assert_array_equal(curled[:, 0], s[:, 0])  # roots stay put
-    straight, r0 = curl_detail(s, own, params)  # nothing missing: nothing added
-    np.testing.assert_array_equal(straight, s)
+    np.testing.assert_array_equal(curled[:, 0], roots)  # roots stay put
+    assert np.abs(radius[:, :3]).max() < radius[:, 20:].mean() / 4  # faded in at the root
+    straight, r0 = refine_with_radius(offsets, own, roots, FAR, params)  # nothing missing
+    np.testing.assert_allclose(straight, _absolute(offsets, roots), atol=1e-6)
     assert r0.max() == 0
+
+
+def test_curl_phases_differ_between_strands_and_follow_the_seed():
+    offsets, roots = _hanging()
+    target = curvature(_absolute(offsets, roots)) + 0.002
+    params = RefineParams(smooth_sigma=0, curl_period=0.03)
+    a = reconstruct(offsets, target, roots, FAR, params, phase_seed=np.arange(len(roots)))
+    b = reconstruct(offsets, target, roots, FAR, params, phase_seed=np.arange(len(roots)) + 1)
+    assert np.abs(a - b).max() > 1e-3
+    again = reconstruct(offsets, target, roots, FAR, params, phase_seed=np.arange(len(roots)))
+    np.testing.assert_array_equal(a, again)  # the seed fixes the phase: answers repeat
 
 
 def test_push_out_leaves_no_point_inside_and_keeps_roots():
     rng = np.random.default_rng(1)
     pts = rng.normal([0, 1.7, 0], [0.1, 0.2, 0.1], (200, 100, 3)).astype(np.float32)
-    pts[:, 0] = grid_scalp(bust=BUST).roots[16, 16]
+    roots = np.repeat(grid_scalp(bust=BUST).roots[16, 16][None], 200, axis=0)
+    pts[:, 0] = roots
     assert BUST.inside(pts[:, 1:]).mean() > 0.2
-    out = push_out(pts, BUST, 0.001)
-    assert not BUST.inside(out[:, 1:]).any()
+    out = reconstruct(pts - roots[:, None], np.zeros((200, 100)), roots, BUST, RefineParams(),
+                      refine=False)  # fmt: skip
     assert not BUST.inside(out[:, 1:].reshape(-1, 3)).any()
     np.testing.assert_array_equal(out[:, 0], pts[:, 0])
-    moved = np.linalg.norm(out - pts, axis=-1) > 0
+    moved = np.linalg.norm(out - pts, axis=-1) > 1e-6
     assert not moved[~BUST.inside(pts, margin=0.001)].any()  # outside points do not move
+    inside = BUST.inside(pts, margin=0.001)
+    inside[:, 0] = False
+    ref = BUST.push_out(pts[inside], 0.001 + 2e-6)  # the numpy reference rule
+    np.testing.assert_allclose(out[inside], ref, atol=1e-6)
+
+
+def test_push_point_matches_bust_push_out():
+    rng = np.random.default_rng(2)
+    pts = rng.normal([0, 1.6, 0], [0.1, 0.2, 0.1], (500, 3))
+    col = colliders(BUST.ellipsoids, 0.002)
+    ours = pts.copy()
+    moved = np.array([push_point(q, col, 16) for q in ours])
+    np.testing.assert_allclose(ours, BUST.push_out(pts, 0.002), atol=1e-12)
+    np.testing.assert_array_equal(moved, BUST.inside(pts, 0.002))
+
+
+def test_threads_give_the_same_strands():
+    offsets, roots = _hanging(n=50)
+    offsets, roots = np.tile(offsets, (200, 1, 1)), np.tile(roots, (200, 1))  # 10,000 strands
+    curv = curvature(_absolute(offsets, roots)) + 0.001
+    one = reconstruct(offsets, curv, roots, BUST, RefineParams(), threads=1)
+    two = reconstruct(offsets, curv, roots, BUST, RefineParams(), threads=2)
+    np.testing.assert_array_equal(one, two)
 
 
 def test_reconstruct_refine_and_not():
     offsets, roots = _hanging()
-    curv = curvature(absolute(offsets, roots)) + 0.001
+    curv = curvature(_absolute(offsets, roots)) + 0.001
     params = RefineParams()
     a = reconstruct(offsets, curv, roots, BUST, params, refine=True)
     b = reconstruct(offsets, curv, roots, BUST, params, refine=False)
     assert a.dtype == np.float32 and a.shape == offsets.shape
     assert not BUST.inside(a[:, 1:]).any() and not BUST.inside(b[:, 1:]).any()
     assert not np.allclose(a, b)
+
+
+def test_decoder_layout_gives_the_same_strands():
+    offsets, roots = _hanging(n=20)
+    curv = curvature(_absolute(offsets, roots)) + 0.001
+    cells = np.array([3, 4, 7, 8, 9, 12, 13, 14, 20, 21, 22, 23, 30, 31, 33, 35, 36, 38, 39, 40])
+    positions = np.zeros((300, 41), np.float32)  # (3p, M): point j's axis d in row 3j + d
+    positions[:, cells] = offsets.reshape(20, 300).T
+    curv_map = np.zeros((100, 41), np.float32)
+    curv_map[:, cells] = curv.T
+    a = reconstruct(offsets, curv, roots, BUST, RefineParams(), phase_seed=cells)
+    b = reconstruct(positions, curv_map, roots, BUST, RefineParams(), phase_seed=cells, cells=cells)
+    np.testing.assert_array_equal(a, b)

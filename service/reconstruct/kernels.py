@@ -1,0 +1,272 @@
+"""The compiled reconstruction loop (numba): network output → final strands, one strand at a
+time.
+
+In numpy the same steps made about 30 full passes over the (n, 100, 3) arrays and took
+about 1.1 s for 30K strands. Here each strand is loaded into a few small coordinate-major
+buffers ((3, p): x, y, z rows), so that the loops over its points are branch-free and the
+compiler turns them into SIMD code; only the frame recurrence and the rare inside-the-bust
+fix-ups run point by point. The maths is the one of `service.reconstruct.refine`
+(docstrings there); tests compare the result with the numpy references in
+`hairnet.strands` and `hairnet.bust`.
+
+Every function releases the GIL (`nogil`), so `refine.reconstruct` can run slices of the
+strands in threads without numba's own threading layer, which must not be entered from
+several Python threads at once (the service runs requests side by side).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hairnet.collide import SCALE2, push_point
+
+GOLDEN = 0.6180339887  # per-strand curl phases: frac(seed · φ⁻¹) spreads them evenly
+CURL_BLUR_SIGMA = 2.0  # points; the curl radius is blurred along the strand
+CURL_BLUR_RADIUS = 6  # = ceil(3 σ)
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def _cos_sin(x):
+    """cos x, sin x for 0 ≤ x ≤ π/2 by Taylor polynomials (error < 1e-7), so that loops
+    over points vectorise (numba's math.cos does not without Intel's SVML)."""
+    x2 = x * x
+    c = 1.0 + x2 * (-1 / 2 + x2 * (1 / 24 + x2 * (-1 / 720 + x2 * (1 / 40320 + x2 * (
+        -1 / 3628800 + x2 / 479001600)))))  # fmt: skip
+    s = x * (1.0 + x2 * (-1 / 6 + x2 * (1 / 120 + x2 * (-1 / 5040 + x2 * (1 / 362880 + x2 * (
+        -1 / 39916800 + x2 / 6227020800))))))  # fmt: skip
+    return c, s
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def smooth_rows(x, weights, y):
+    """Gaussian smoothing with point-reflected ends (`hairnet.strands.smooth`), root pinned.
+
+    x : (3, p + 2r) float64 metres, the strand in x[:, r : r + p] (the padding is written
+        here); weights : (2r + 1,) float64; writes y : (3, p) float64 metres
+    """
+    r = (weights.shape[0] - 1) // 2
+    p = y.shape[1]
+    for d in range(3):
+        for m in range(1, r + 1):  # 2·p_end − p_mirror keeps each end's tangent
+            x[d, r - m] = 2.0 * x[d, r] - x[d, r + m]
+            x[d, r + p - 1 + m] = 2.0 * x[d, r + p - 1] - x[d, r + p - 1 - m]
+        for j in range(p):
+            y[d, j] = 0.0
+        for k in range(2 * r + 1):
+            w = weights[k]
+            for j in range(p):
+                y[d, j] += w * x[d, j + k]
+        y[d, 0] = x[d, r]
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def curl_radius(
+    y, predicted, col_index, threshold, period, max_radius, blur, fade, dtheta, raw, radius
+):
+    """Helix radius that restores the curvature the strand lacks (see `refine`).
+
+    y : (3, p) float64 metres; predicted : (p, M) float metres, this strand in column
+        col_index
+    blur : (2·6 + 1,) float64 Gaussian weights; fade : (p,) float64 root fade-in
+    writes dtheta : (p,) float64 radians per point; radius : (p,) float64 metres;
+        raw : (p + 12,) float64 scratch
+    returns : False when no point lacks curvature (radius is then not written)
+    """
+    p = y.shape[1]
+    b = CURL_BLUR_RADIUS
+    for j in range(p):
+        lo, hi = max(j - 1, 0), min(j + 1, p - 1)
+        a0, a1, a2 = y[0, j] - y[0, lo], y[1, j] - y[1, lo], y[2, j] - y[2, lo]
+        c0, c1, c2 = y[0, hi] - y[0, j], y[1, hi] - y[1, j], y[2, hi] - y[2, j]
+        seg_lo = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        seg_hi = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        ds = (seg_lo + seg_hi) * (0.5 if 0 < j < p - 1 else 1.0)  # one of the two is 0 at the ends
+        dth = min(2.0 * math.pi * ds / period, 0.5 * math.pi)
+        dtheta[j] = dth
+        e0, e1, e2 = c0 - a0, c1 - a1, c2 - a2  # p_{j+1} − 2 p_j + p_{j−1}
+        excess = predicted[j, col_index] - math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        cos_d, _ = _cos_sin(dth)
+        gain = max(2.0 * (1.0 - cos_d), 1e-9)
+        inner = 0 < j < p - 1
+        raw[b + j] = min(excess / gain, max_radius) if (inner and excess > threshold) else 0.0
+    peak = 0.0
+    for j in range(p):
+        peak = max(peak, raw[b + j])
+    if peak <= 0.0:
+        return False
+    for m in range(b):  # edges replicated
+        raw[m] = raw[b]
+        raw[b + p + m] = raw[b + p - 1]
+    for j in range(p):
+        radius[j] = 0.0
+    for k in range(2 * b + 1):
+        w = blur[k]
+        for j in range(p):
+            radius[j] += w * raw[j + k]
+    for j in range(p):
+        radius[j] *= fade[j]
+    return True
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def parallel_frames(y, t, normal, v, w):
+    """Rotation-minimising frames by double reflection (`hairnet.strands.parallel_frames`).
+
+    y : (3, p) float64 metres; writes t, normal : (3, p) float64 unit vectors (the
+    binormal is t × normal); v, w : (4, p) float64 scratch
+    """
+    p = y.shape[1]
+    for j in range(p):  # central differences, one-sided at the ends (np.gradient)
+        lo, hi = max(j - 1, 0), min(j + 1, p - 1)
+        t0, t1, t2 = y[0, hi] - y[0, lo], y[1, hi] - y[1, lo], y[2, hi] - y[2, lo]
+        norm = 1.0 / max(math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-12)  # (hi − lo) cancels
+        t[0, j], t[1, j], t[2, j] = t0 * norm, t1 * norm, t2 * norm
+    # the reflections' axes depend on the strand only: v = segment, w = t_{i+1} − t reflected
+    for i in range(p - 1):
+        v0, v1, v2 = y[0, i + 1] - y[0, i], y[1, i + 1] - y[1, i], y[2, i + 1] - y[2, i]
+        k1 = 2.0 / max(v0 * v0 + v1 * v1 + v2 * v2, 1e-18)
+        ft = k1 * (v0 * t[0, i] + v1 * t[1, i] + v2 * t[2, i])
+        w0 = t[0, i + 1] - t[0, i] + ft * v0
+        w1 = t[1, i + 1] - t[1, i] + ft * v1
+        w2 = t[2, i + 1] - t[2, i] + ft * v2
+        v[0, i], v[1, i], v[2, i], v[3, i] = v0, v1, v2, k1
+        w[0, i], w[1, i], w[2, i] = w0, w1, w2
+        w[3, i] = 2.0 / max(w0 * w0 + w1 * w1 + w2 * w2, 1e-18)
+    # a first normal perpendicular to the root tangent
+    hx, hy, hz = (0.0, 1.0, 0.0) if abs(t[1, 0]) < 0.9 else (1.0, 0.0, 0.0)
+    r0 = t[1, 0] * hz - t[2, 0] * hy  # t₀ × helper
+    r1 = t[2, 0] * hx - t[0, 0] * hz
+    r2 = t[0, 0] * hy - t[1, 0] * hx
+    norm = 1.0 / max(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), 1e-12)
+    r0, r1, r2 = r0 * norm, r1 * norm, r2 * norm
+    normal[0, 0], normal[1, 0], normal[2, 0] = r0, r1, r2
+    for i in range(p - 1):
+        f1 = v[3, i] * (v[0, i] * r0 + v[1, i] * r1 + v[2, i] * r2)
+        r0, r1, r2 = r0 - f1 * v[0, i], r1 - f1 * v[1, i], r2 - f1 * v[2, i]
+        f2 = w[3, i] * (w[0, i] * r0 + w[1, i] * r1 + w[2, i] * r2)
+        r0, r1, r2 = r0 - f2 * w[0, i], r1 - f2 * w[1, i], r2 - f2 * w[2, i]
+        normal[0, i + 1], normal[1, i + 1], normal[2, i + 1] = r0, r1, r2
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def add_helix(y, t, normal, radius, dtheta, phase, c, s):
+    """y += radius · (cos θ · normal + sin θ · binormal), θ_j = phase + Σ_{i ≤ j} dθ_i.
+
+    θ advances by rotating (cos, sin) by each dθ (one polynomial each, no libm calls).
+    y, t, normal : (3, p) float64; radius, dtheta : (p,) float64; c, s : (p,) scratch
+    """
+    p = y.shape[1]
+    for j in range(p):
+        c[j], s[j] = _cos_sin(dtheta[j])
+    cj, sj = math.cos(phase), math.sin(phase)
+    for j in range(p):
+        cj, sj = cj * c[j] - sj * s[j], sj * c[j] + cj * s[j]
+        c[j], s[j] = cj, sj
+    for j in range(p):
+        n0, n1, n2 = normal[0, j], normal[1, j], normal[2, j]
+        b0 = t[1, j] * n2 - t[2, j] * n1  # binormal = t × normal
+        b1 = t[2, j] * n0 - t[0, j] * n2
+        b2 = t[0, j] * n1 - t[1, j] * n0
+        y[0, j] += radius[j] * (c[j] * n0 + s[j] * b0)
+        y[1, j] += radius[j] * (c[j] * n1 + s[j] * b1)
+        y[2, j] += radius[j] * (c[j] * n2 + s[j] * b2)
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def push_rows(y, col, depth, q):
+    """Push points 1 … p − 1 of y (3, p) out of the bust colliders (K, 11), in place.
+
+    A branch-free pass finds each point's smallest n² / scale² over the ellipsoids into
+    depth (p,); only points below 1 (inside) go through `push_point` with q (3,) scratch.
+    """
+    p = y.shape[1]
+    for j in range(p):
+        depth[j] = 2.0
+    for k in range(col.shape[0]):
+        cx, cy, cz = col[k, 0], col[k, 1], col[k, 2]
+        ia, ib, ic, inv_s2 = col[k, 3], col[k, 4], col[k, 5], 1.0 / col[k, SCALE2]
+        for j in range(p):
+            qx, qy, qz = (y[0, j] - cx) * ia, (y[1, j] - cy) * ib, (y[2, j] - cz) * ic
+            depth[j] = min(depth[j], (qx * qx + qy * qy + qz * qz) * inv_s2)
+    for j in range(1, p):  # the root stays on the scalp table
+        if depth[j] < 1.0 - 1e-12:
+            q[0], q[1], q[2] = y[0, j], y[1, j], y[2, j]
+            push_point(q, col, 16)
+            y[0, j], y[1, j], y[2, j] = q[0], q[1], q[2]
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def refine_strands(
+    positions,
+    curvatures,
+    cells,
+    roots,
+    seeds,
+    col,
+    smooth_weights,
+    blur_weights,
+    refine,
+    threshold,
+    period,
+    max_radius,
+    out,
+    radius_out,
+):
+    """Network output → final strands, for every strand of the given arrays.
+
+    positions : (3p, M) float32 metres from the root, the strand decoder's layout: row
+        3j + axis holds point j; strand i is column cells[i]
+    curvatures : (p, M) float32 metres; cells : (n,) int64
+    roots : (n, 3) float32 metres; seeds : (n,) int64 ≥ 0 per-strand curl phase seeds
+    col : (K, 11) float64 bust colliders (`hairnet.collide.colliders`, margin included)
+    smooth_weights : (2r + 1,) float64, r ≤ p − 1; blur_weights : (13,) float64
+    refine : smooth and curl (else only absolute positions and push-out)
+    writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl
+    """
+    n, p = cells.shape[0], curvatures.shape[0]
+    r = (smooth_weights.shape[0] - 1) // 2
+    x = np.empty((3, p + 2 * r))
+    y = np.empty((3, p))
+    t = np.empty((3, p))
+    normal = np.empty((3, p))
+    v = np.empty((4, p))
+    w = np.empty((4, p))
+    dtheta = np.empty(p)
+    radius = np.empty(p)
+    raw = np.empty(p + 2 * CURL_BLUR_RADIUS)
+    c = np.empty(p)
+    s = np.empty(p)
+    q = np.empty(3)
+    fade = np.empty(p)
+    fade_len = max(1, p // 10)
+    for j in range(p):
+        f = min(j / fade_len, 1.0)
+        fade[j] = f * f * (3.0 - 2.0 * f)  # smoothstep from the root
+    for i in range(n):
+        for d in range(3):
+            x[d, r] = roots[i, d]  # the root is where the scalp table says
+            for j in range(1, p):
+                x[d, r + j] = roots[i, d] + positions[3 * j + d, cells[i]]
+        curled = False
+        if refine:
+            smooth_rows(x, smooth_weights, y)
+            curled = curl_radius(
+                y, curvatures, cells[i], threshold, period, max_radius, blur_weights, fade,
+                dtheta, raw, radius,
+            )  # fmt: skip
+            if curled:
+                parallel_frames(y, t, normal, v, w)
+                phase = 2.0 * math.pi * ((seeds[i] * GOLDEN) % 1.0)
+                add_helix(y, t, normal, radius, dtheta, phase, c, s)
+        else:
+            for d in range(3):
+                for j in range(p):
+                    y[d, j] = x[d, r + j]
+        push_rows(y, col, dtheta, q)  # dtheta is free again: scratch for the depths
+        for j in range(p):
+            radius_out[i, j] = radius[j] if curled else 0.0
+            for d in range(3):
+                out[i, j, d] = y[d, j]
