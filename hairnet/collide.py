@@ -1,11 +1,11 @@
 """Compiled collision of single points with the bust's ellipsoids (numba).
 
-`Bust.push_out` is the vectorised numpy reference; compiled loops that walk strands point
-by point (the service's reconstruction, service/reconstruct/kernels.py) call `push_point`
-instead, so a strand stays in cache and most points cost a few multiplications: the
-ellipsoids come pre-digested by `colliders`, and a point is tested by its squared
-normalised radius, with no division or square root unless it is inside. Tests check that
-the two agree.
+`Bust.push_out` is the vectorised numpy reference. Compiled loops that walk strands point
+by point (the generator's growth, training/synth/kernels.py, and the service's
+reconstruction, service/reconstruct/kernels.py) use these instead: the ellipsoids come
+pre-digested by `colliders`, and `outside` tests a point with a few multiplications, no
+division or square root, so the common case (a point outside the body) costs almost
+nothing. Tests check both against `Bust.push_out`.
 """
 
 from __future__ import annotations
@@ -15,47 +15,65 @@ import math
 import numpy as np
 from numba import njit
 
-# columns of a collider row
-CX, CY, CZ, IA, IB, IC, A, B, C, SCALE2, SCALE = range(11)
+
+@njit(cache=True, nogil=True)
+def colliders(ell):
+    """Ellipsoids (K, 6) [x, y, z, a, b, c] metres → (K, 10) float64 rows for `outside` and
+    `push_inside`: centre, inverse radii, radii, inverse smallest radius (a margin of m
+    metres grows an ellipsoid to normalised radius 1 + m / smallest radius, as
+    `Bust.push_out`)."""
+    k = ell.shape[0]
+    col = np.empty((k, 10))
+    for i in range(k):
+        for a in range(3):
+            col[i, a] = ell[i, a]
+            col[i, 3 + a] = 1.0 / ell[i, 3 + a]
+            col[i, 6 + a] = ell[i, 3 + a]
+        col[i, 9] = 1.0 / min(ell[i, 3], min(ell[i, 4], ell[i, 5]))
+    return col
 
 
-def colliders(ellipsoids: np.ndarray, margin: float) -> np.ndarray:
-    """Ellipsoids (K, 6) [x, y, z, a, b, c] metres → (K, 11) float64 rows for `push_point`:
-    centre, inverse radii, radii, and the normalised radius of the surface grown by
-    `margin` metres (scale = 1 + margin / smallest radius, as `Bust.push_out`) and its
-    square."""
-    e = np.asarray(ellipsoids, np.float64).reshape(-1, 6)
-    scale = 1.0 + margin / e[:, 3:].min(axis=1)
-    return np.column_stack([e[:, :3], 1.0 / e[:, 3:], e[:, 3:], scale**2, scale])
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def outside(x, y, z, col, margin):
+    """True when (x, y, z) metres lies outside every ellipsoid grown by `margin` metres.
+
+    Branch-free over the K ellipsoids: most points of a strand are outside, and this test
+    is all they cost.
+    """
+    ok = True
+    for k in range(col.shape[0]):
+        qx = (x - col[k, 0]) * col[k, 3]
+        qy = (y - col[k, 1]) * col[k, 4]
+        qz = (z - col[k, 2]) * col[k, 5]
+        scale = 1.0 + margin * col[k, 9]
+        ok &= qx * qx + qy * qy + qz * qz >= scale * scale
+    return ok
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def push_point(p, col, iterations):
-    """Move one point out of every ellipsoid grown by its margin, in place.
+def push_inside(x, y, z, col, margin, iterations):
+    """Move a point that `outside` rejected out of every ellipsoid; returns (x, y, z).
 
-    Same rule as `Bust.push_out`: an inside point is scaled radially, in the normalised
-    space of the ellipsoid holding it, onto that ellipsoid's grown surface; passes repeat
-    until a pass moves nothing (at most `iterations`).
-
-    p : (3,) float64, metres (modified in place)
-    col : (K, 11) float64 from `colliders`
-    returns : True when the point moved
+    Radial projection in each ellipsoid's normalised space onto its surface grown by
+    `margin`, as `Bust.push_out`; passes repeat until none moves (at most `iterations`).
+    Kept out of line: callers run it for a few points in a hundred, and their loops stay
+    tight without it (a loop ran 2× slower with this body inlined).
+    col : (K, 10) from `colliders`
     """
-    moved_any = False
     for _ in range(iterations):
         moved = False
         for k in range(col.shape[0]):
-            qx = (p[0] - col[k, CX]) * col[k, IA]
-            qy = (p[1] - col[k, CY]) * col[k, IB]
-            qz = (p[2] - col[k, CZ]) * col[k, IC]
+            qx = (x - col[k, 0]) * col[k, 3]
+            qy = (y - col[k, 1]) * col[k, 4]
+            qz = (z - col[k, 2]) * col[k, 5]
             n2 = qx * qx + qy * qy + qz * qz
-            if n2 < col[k, SCALE2] * (1.0 - 1e-12):  # a point just placed here stays
-                f = col[k, SCALE] / max(math.sqrt(n2), 1e-12)
-                p[0] = col[k, CX] + qx * f * col[k, A]
-                p[1] = col[k, CY] + qy * f * col[k, B]
-                p[2] = col[k, CZ] + qz * f * col[k, C]
+            scale = 1.0 + margin * col[k, 9]
+            if n2 < scale * scale:
+                f = scale / max(math.sqrt(n2), 1e-9)
+                x = col[k, 0] + qx * f * col[k, 6]
+                y = col[k, 1] + qy * f * col[k, 7]
+                z = col[k, 2] + qz * f * col[k, 8]
                 moved = True
         if not moved:
             break
-        moved_any = True
-    return moved_any
+    return x, y, z

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hairnet.collide import SCALE2, push_point
+from hairnet.collide import outside, push_inside
 
 GOLDEN = 0.6180339887  # per-strand curl phases: frac(seed · φ⁻¹) spreads them evenly
 CURL_BLUR_SIGMA = 2.0  # points; the curl radius is blurred along the strand
@@ -112,11 +112,11 @@ def curl_radius(
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def parallel_frames(y, t, normal, v, w):
+def parallel_frames(y, t, normal, m):
     """Rotation-minimising frames by double reflection (`hairnet.strands.parallel_frames`).
 
     y : (3, p) float64 metres; writes t, normal : (3, p) float64 unit vectors (the
-    binormal is t × normal); v, w : (4, p) float64 scratch
+    binormal is t × normal); m : (9, p) float64 scratch
     """
     p = y.shape[1]
     for j in range(p):  # central differences, one-sided at the ends (np.gradient)
@@ -124,7 +124,11 @@ def parallel_frames(y, t, normal, v, w):
         t0, t1, t2 = y[0, hi] - y[0, lo], y[1, hi] - y[1, lo], y[2, hi] - y[2, lo]
         norm = 1.0 / max(math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-12)  # (hi − lo) cancels
         t[0, j], t[1, j], t[2, j] = t0 * norm, t1 * norm, t2 * norm
-    # the reflections' axes depend on the strand only: v = segment, w = t_{i+1} − t reflected
+    # Step i reflects by the segment v, then by w = t_{i+1} − (t_i reflected by v). Both
+    # depend on the strand only, so the two compose into one matrix per step, found here
+    # without a loop-carried dependency:
+    #   M = (I − k₂ w wᵀ)(I − k₁ v vᵀ) = I − k₁ v vᵀ − k₂ w wᵀ + k₁ k₂ (w·v) w vᵀ
+    # and the serial part below is one 3×3 product per point.
     for i in range(p - 1):
         v0, v1, v2 = y[0, i + 1] - y[0, i], y[1, i + 1] - y[1, i], y[2, i + 1] - y[2, i]
         k1 = 2.0 / max(v0 * v0 + v1 * v1 + v2 * v2, 1e-18)
@@ -132,9 +136,17 @@ def parallel_frames(y, t, normal, v, w):
         w0 = t[0, i + 1] - t[0, i] + ft * v0
         w1 = t[1, i + 1] - t[1, i] + ft * v1
         w2 = t[2, i + 1] - t[2, i] + ft * v2
-        v[0, i], v[1, i], v[2, i], v[3, i] = v0, v1, v2, k1
-        w[0, i], w[1, i], w[2, i] = w0, w1, w2
-        w[3, i] = 2.0 / max(w0 * w0 + w1 * w1 + w2 * w2, 1e-18)
+        k2 = 2.0 / max(w0 * w0 + w1 * w1 + w2 * w2, 1e-18)
+        kk = k1 * k2 * (w0 * v0 + w1 * v1 + w2 * v2)
+        m[0, i] = 1.0 - k1 * v0 * v0 - k2 * w0 * w0 + kk * w0 * v0
+        m[1, i] = -k1 * v0 * v1 - k2 * w0 * w1 + kk * w0 * v1
+        m[2, i] = -k1 * v0 * v2 - k2 * w0 * w2 + kk * w0 * v2
+        m[3, i] = -k1 * v1 * v0 - k2 * w1 * w0 + kk * w1 * v0
+        m[4, i] = 1.0 - k1 * v1 * v1 - k2 * w1 * w1 + kk * w1 * v1
+        m[5, i] = -k1 * v1 * v2 - k2 * w1 * w2 + kk * w1 * v2
+        m[6, i] = -k1 * v2 * v0 - k2 * w2 * w0 + kk * w2 * v0
+        m[7, i] = -k1 * v2 * v1 - k2 * w2 * w1 + kk * w2 * v1
+        m[8, i] = 1.0 - k1 * v2 * v2 - k2 * w2 * w2 + kk * w2 * v2
     # a first normal perpendicular to the root tangent
     hx, hy, hz = (0.0, 1.0, 0.0) if abs(t[1, 0]) < 0.9 else (1.0, 0.0, 0.0)
     r0 = t[1, 0] * hz - t[2, 0] * hy  # t₀ × helper
@@ -144,10 +156,11 @@ def parallel_frames(y, t, normal, v, w):
     r0, r1, r2 = r0 * norm, r1 * norm, r2 * norm
     normal[0, 0], normal[1, 0], normal[2, 0] = r0, r1, r2
     for i in range(p - 1):
-        f1 = v[3, i] * (v[0, i] * r0 + v[1, i] * r1 + v[2, i] * r2)
-        r0, r1, r2 = r0 - f1 * v[0, i], r1 - f1 * v[1, i], r2 - f1 * v[2, i]
-        f2 = w[3, i] * (w[0, i] * r0 + w[1, i] * r1 + w[2, i] * r2)
-        r0, r1, r2 = r0 - f2 * w[0, i], r1 - f2 * w[1, i], r2 - f2 * w[2, i]
+        r0, r1, r2 = (
+            m[0, i] * r0 + m[1, i] * r1 + m[2, i] * r2,
+            m[3, i] * r0 + m[4, i] * r1 + m[5, i] * r2,
+            m[6, i] * r0 + m[7, i] * r1 + m[8, i] * r2,
+        )
         normal[0, i + 1], normal[1, i + 1], normal[2, i + 1] = r0, r1, r2
 
 
@@ -176,29 +189,6 @@ def add_helix(y, t, normal, radius, dtheta, phase, c, s):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def push_rows(y, col, depth, q):
-    """Push points 1 … p − 1 of y (3, p) out of the bust colliders (K, 11), in place.
-
-    A branch-free pass finds each point's smallest n² / scale² over the ellipsoids into
-    depth (p,); only points below 1 (inside) go through `push_point` with q (3,) scratch.
-    """
-    p = y.shape[1]
-    for j in range(p):
-        depth[j] = 2.0
-    for k in range(col.shape[0]):
-        cx, cy, cz = col[k, 0], col[k, 1], col[k, 2]
-        ia, ib, ic, inv_s2 = col[k, 3], col[k, 4], col[k, 5], 1.0 / col[k, SCALE2]
-        for j in range(p):
-            qx, qy, qz = (y[0, j] - cx) * ia, (y[1, j] - cy) * ib, (y[2, j] - cz) * ic
-            depth[j] = min(depth[j], (qx * qx + qy * qy + qz * qz) * inv_s2)
-    for j in range(1, p):  # the root stays on the scalp table
-        if depth[j] < 1.0 - 1e-12:
-            q[0], q[1], q[2] = y[0, j], y[1, j], y[2, j]
-            push_point(q, col, 16)
-            y[0, j], y[1, j], y[2, j] = q[0], q[1], q[2]
-
-
-@njit(cache=True, fastmath=True, nogil=True)
 def refine_strands(
     positions,
     curvatures,
@@ -206,6 +196,7 @@ def refine_strands(
     roots,
     seeds,
     col,
+    margin,
     smooth_weights,
     blur_weights,
     refine,
@@ -221,7 +212,7 @@ def refine_strands(
         3j + axis holds point j; strand i is column cells[i]
     curvatures : (p, M) float32 metres; cells : (n,) int64
     roots : (n, 3) float32 metres; seeds : (n,) int64 ≥ 0 per-strand curl phase seeds
-    col : (K, 11) float64 bust colliders (`hairnet.collide.colliders`, margin included)
+    col : (K, 10) float64 bust colliders (`hairnet.collide.colliders`); margin : metres
     smooth_weights : (2r + 1,) float64, r ≤ p − 1; blur_weights : (13,) float64
     refine : smooth and curl (else only absolute positions and push-out)
     writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl
@@ -232,14 +223,12 @@ def refine_strands(
     y = np.empty((3, p))
     t = np.empty((3, p))
     normal = np.empty((3, p))
-    v = np.empty((4, p))
-    w = np.empty((4, p))
+    m = np.empty((9, p))
     dtheta = np.empty(p)
     radius = np.empty(p)
     raw = np.empty(p + 2 * CURL_BLUR_RADIUS)
     c = np.empty(p)
     s = np.empty(p)
-    q = np.empty(3)
     fade = np.empty(p)
     fade_len = max(1, p // 10)
     for j in range(p):
@@ -258,14 +247,16 @@ def refine_strands(
                 dtheta, raw, radius,
             )  # fmt: skip
             if curled:
-                parallel_frames(y, t, normal, v, w)
+                parallel_frames(y, t, normal, m)
                 phase = 2.0 * math.pi * ((seeds[i] * GOLDEN) % 1.0)
                 add_helix(y, t, normal, radius, dtheta, phase, c, s)
         else:
             for d in range(3):
                 for j in range(p):
                     y[d, j] = x[d, r + j]
-        push_rows(y, col, dtheta, q)  # dtheta is free again: scratch for the depths
+        for j in range(1, p):  # push out of the bust; the root stays on the scalp table
+            if not outside(y[0, j], y[1, j], y[2, j], col, margin):
+                y[0, j], y[1, j], y[2, j] = push_inside(y[0, j], y[1, j], y[2, j], col, margin, 16)
         for j in range(p):
             radius_out[i, j] = radius[j] if curled else 0.0
             for d in range(3):

@@ -104,11 +104,12 @@ def refine_with_radius(
     radius = np.empty((n, p), np.float32)
     smooth_w = gaussian_weights(params.smooth_sigma, p)
     blur_w = gaussian_weights(kernels.CURL_BLUR_SIGMA, 1 + 2 * kernels.CURL_BLUR_RADIUS)
-    col = colliders(bust.ellipsoids, params.push_out_margin + ROUNDING_MARGIN)
+    col = colliders(np.ascontiguousarray(bust.ellipsoids, np.float64))
+    margin = params.push_out_margin + ROUNDING_MARGIN
 
     def run(lo: int, hi: int) -> None:
         kernels.refine_strands(
-            positions, curvatures, cells[lo:hi], roots[lo:hi], seeds[lo:hi], col,
+            positions, curvatures, cells[lo:hi], roots[lo:hi], seeds[lo:hi], col, margin,
             smooth_w, blur_w, refine, params.curl_threshold, params.curl_period,
             params.curl_max_radius, out[lo:hi], radius[lo:hi],
         )  # fmt: skip

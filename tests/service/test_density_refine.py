@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from hairnet.bust import Bust
-from hairnet.collide import colliders, push_point
 from hairnet.scalp import cell_centres, grid_scalp, roots_at
 from hairnet.strands import curvature, parallel_frames, smooth
 from service.reconstruct import kernels
@@ -103,8 +102,7 @@ def test_frames_match_the_core_parallel_frames():
     strand = _absolute(offsets, roots)[3].astype(np.float64)  # (p, 3)
     p = len(strand)
     t, normal = np.empty((3, p)), np.empty((3, p))
-    kernels.parallel_frames(np.ascontiguousarray(strand.T), t, normal, np.empty((4, p)),
-                            np.empty((4, p)))  # fmt: skip
+    kernels.parallel_frames(np.ascontiguousarray(strand.T), t, normal, np.empty((9, p)))
     t_ref, n_ref, _ = parallel_frames(strand[None])
     np.testing.assert_allclose(t.T, t_ref[0], atol=1e-9)
     np.testing.assert_allclose(normal.T, n_ref[0], atol=1e-9)
@@ -160,16 +158,6 @@ def test_push_out_leaves_no_point_inside_and_keeps_roots():
     inside[:, 0] = False
     ref = BUST.push_out(pts[inside], 0.001 + 2e-6)  # the numpy reference rule
     np.testing.assert_allclose(out[inside], ref, atol=1e-6)
-
-
-def test_push_point_matches_bust_push_out():
-    rng = np.random.default_rng(2)
-    pts = rng.normal([0, 1.6, 0], [0.1, 0.2, 0.1], (500, 3))
-    col = colliders(BUST.ellipsoids, 0.002)
-    ours = pts.copy()
-    moved = np.array([push_point(q, col, 16) for q in ours])
-    np.testing.assert_allclose(ours, BUST.push_out(pts, 0.002), atol=1e-12)
-    np.testing.assert_array_equal(moved, BUST.inside(pts, 0.002))
 
 
 def test_threads_give_the_same_strands():

@@ -173,14 +173,8 @@ def _clump(style: Style, path: np.ndarray, c: np.ndarray, k: int) -> np.ndarray:
     """
     if style.clump_strength <= 0 or k == 0:
         return path
-    order = np.argsort(c, kind="stable")
-    count = np.bincount(c, minlength=k)
-    starts = np.concatenate([[0], np.cumsum(count)[:-1]])
-    used = count > 0
-    mean = np.zeros((k, *path.shape[1:]))
-    mean[used] = np.add.reduceat(path[order], starts[used], axis=0) / count[used, None, None]
-    s = np.linspace(0.0, 1.0, path.shape[1])[None, :, None] ** 1.5
-    return path + style.clump_strength * s * (mean[c] - path)  # `finish` pushes it out
+    pull = style.clump_strength * np.linspace(0.0, 1.0, path.shape[1]) ** 1.5  # (m,)
+    return kernels.clump(path, c, k, pull)  # `finish` pushes it out
 
 
 def _curl(style: Style, path, length, c: np.ndarray, k: int, rng) -> np.ndarray:

@@ -1,8 +1,14 @@
 """Compiled inner loops of the generator and the renderer (numba, training extra only).
 
 The same maths in plain numpy ran at ~2.5 s per hairstyle, mostly interpreter overhead on
-100 small steps; compiled, a hairstyle grows in a few tens of milliseconds. The service
-never imports this module: its push-out is `hairnet.bust.Bust.push_out` (numpy).
+100 small steps; compiled, a hairstyle grows in a few tens of milliseconds. Collisions with
+the bust use the shared compiled tests of `hairnet.collide`; the service never imports
+this module.
+
+The renderer's kernels (`splat_strands`, `body_depth`, `visibility`) redo the SPEC camera
+of hairnet.camera point by point instead of over (n, 100, 3) float64 temporaries, which
+also keeps BLAS (and its threads, which fought the other pool workers) out of the loop.
+tests/synth/test_kernels.py checks every kernel against its numpy twin.
 """
 
 from __future__ import annotations
@@ -12,34 +18,19 @@ import math
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True, fastmath=True)
-def _push_point(p, ell, margin, iterations):
-    """Move one point (3,) out of every ellipsoid (K, 6), in place; radial projection."""
-    for _ in range(iterations):
-        moved = False
-        for k in range(ell.shape[0]):
-            a, b, c = ell[k, 3], ell[k, 4], ell[k, 5]
-            qx = (p[0] - ell[k, 0]) / a
-            qy = (p[1] - ell[k, 1]) / b
-            qz = (p[2] - ell[k, 2]) / c
-            n = math.sqrt(qx * qx + qy * qy + qz * qz)
-            scale = 1.0 + margin / min(a, min(b, c))
-            if n < scale:
-                f = scale / max(n, 1e-9)
-                p[0] = ell[k, 0] + qx * f * a
-                p[1] = ell[k, 1] + qy * f * b
-                p[2] = ell[k, 2] + qz * f * c
-                moved = True
-        if not moved:
-            return
+from hairnet.collide import colliders, outside, push_inside
 
 
 @njit(cache=True, fastmath=True)
 def push_out(points, ell, margin, iterations):
     """Push points (n, 3) float64 out of the ellipsoids, in place (see Bust.push_out)."""
+    col = colliders(ell)
     for i in range(points.shape[0]):
-        _push_point(points[i], ell, margin, iterations)
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if not outside(x, y, z, col, margin):
+            points[i, 0], points[i, 1], points[i, 2] = push_inside(
+                x, y, z, col, margin, iterations
+            )
 
 
 @njit(cache=True, fastmath=True)
@@ -51,42 +42,88 @@ def integrate(roots, d0, comb, fall, jitter, h, stiff, rate, margin, ell, steps)
         layer margin m
     ell : (K, 6) float64 ellipsoids; steps : int
     returns : (n, steps + 1, 3) float64 polylines, metres
+
+    ~50 ms for 11,000 strands × 99 steps on one core (was ~150 ms): scalars instead of
+    (3,) temporaries, the wobble's sine by rotation, and a cheap outside test that spares
+    most steps the push-out and the re-step.
     """
     n = roots.shape[0]
+    col = colliders(ell)
     path = np.empty((n, steps + 1, 3))
-    p = np.empty(3)
-    d = np.empty(3)
-    t = np.empty(3)
     for i in range(n):
-        p[:] = roots[i]
-        d[:] = d0[i]
-        path[i, 0] = p
+        px, py, pz = roots[i, 0], roots[i, 1], roots[i, 2]
+        dx, dy, dz = d0[i, 0], d0[i, 1], d0[i, 2]
+        jx, jy, jz = jitter[i, 0], jitter[i, 1], jitter[i, 2]
+        hi = h[i]
+        # the wobble sin(40·arc + 50·jx) by rotation, since arc grows by h each step
+        sw, cw = math.sin(jx * 50.0), math.cos(jx * 50.0)
+        sh, ch = math.sin(40.0 * hi), math.cos(40.0 * hi)
+        path[i, 0, 0], path[i, 0, 1], path[i, 0, 2] = px, py, pz
         for k in range(steps):
-            arc = k * h[i]
+            arc = k * hi
             x = min(max((arc - stiff[i]) / 0.08, 0.0), 1.0)
             g = x * x * (3.0 - 2.0 * x)
-            w = math.sin(arc * 40.0 + jitter[i, 0] * 50.0)
-            for a in range(3):
-                t[a] = (1.0 - g) * comb[i, a] + g * fall[i, a] + jitter[i, a] * w
-            tn = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2) + 1e-12
-            for a in range(3):
-                d[a] += rate[i] * (t[a] / tn - d[a])
-            dn = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2) + 1e-12
-            q = path[i, k + 1]
-            for a in range(3):
-                q[a] = p[a] + h[i] * d[a] / dn
+            w = sw
+            sw, cw = sw * ch + cw * sh, cw * ch - sw * sh
+            tx = (1.0 - g) * comb[i, 0] + g * fall[i, 0] + jx * w
+            ty = (1.0 - g) * comb[i, 1] + g * fall[i, 1] + jy * w
+            tz = (1.0 - g) * comb[i, 2] + g * fall[i, 2] + jz * w
+            inv = 1.0 / (math.sqrt(tx * tx + ty * ty + tz * tz) + 1e-12)
+            dx += rate[i] * (tx * inv - dx)
+            dy += rate[i] * (ty * inv - dy)
+            dz += rate[i] * (tz * inv - dz)
+            inv = 1.0 / (math.sqrt(dx * dx + dy * dy + dz * dz) + 1e-12)
+            dx, dy, dz = dx * inv, dy * inv, dz * inv
+            qx, qy, qz = px + hi * dx, py + hi * dy, pz + hi * dz
             m = margin[i] * min(arc / 0.03, 1.0)
-            _push_point(q, ell, m, 2)
-            sx, sy, sz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
-            sn = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if sn > 1e-9:
-                d[0], d[1], d[2] = sx / sn, sy / sn, sz / sn
-                # the push-out lengthens the step; slide exactly h along the bust instead
-                for a in range(3):
-                    q[a] = p[a] + h[i] * d[a]
-                _push_point(q, ell, m, 2)
-            p[:] = q
+            if not outside(qx, qy, qz, col, m):
+                qx, qy, qz = push_inside(qx, qy, qz, col, m, 2)
+                sx, sy, sz = qx - px, qy - py, qz - pz
+                sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+                if sn > 1e-9:
+                    # the push-out lengthens the step; slide exactly h along the bust instead
+                    dx, dy, dz = sx / sn, sy / sn, sz / sn
+                    qx, qy, qz = px + hi * dx, py + hi * dy, pz + hi * dz
+                    if not outside(qx, qy, qz, col, m):
+                        qx, qy, qz = push_inside(qx, qy, qz, col, m, 2)
+            px, py, pz = qx, qy, qz
+            path[i, k + 1, 0], path[i, k + 1, 1], path[i, k + 1, 2] = px, py, pz
     return path
+
+
+@njit(cache=True)
+def clump(path, c, k, pull):
+    """Pull strands toward their clump's mean strand (see grow._clump).
+
+    path : (n, m, 3) float64, metres; c : (n,) int64 clump of each strand, in [0, k)
+    pull : (m,) float64 share of the way to the mean at each point (0 root … strength tip)
+    returns : (n, m, 3) float64
+
+    One pass to sum, one to pull, over contiguous rows: ~8 ms for 11,000 × 100 points,
+    against ~32 ms for the numpy sort, gather and broadcast temporaries.
+    """
+    n, m, _ = path.shape
+    flat = path.reshape(n, m * 3)
+    w = np.repeat(pull, 3)  # (m·3,) per coordinate
+    mean = np.zeros((k, m * 3))
+    count = np.zeros(k, np.int64)
+    for i in range(n):
+        count[c[i]] += 1
+        row = mean[c[i]]
+        src = flat[i]
+        for q in range(m * 3):
+            row[q] += src[q]
+    for g in range(k):
+        if count[g] > 0:
+            mean[g] /= count[g]
+    out = np.empty((n, m * 3))
+    for i in range(n):
+        row = mean[c[i]]
+        src = flat[i]
+        dst = out[i]
+        for q in range(m * 3):
+            dst[q] = src[q] + w[q] * (row[q] - src[q])
+    return out.reshape(n, m, 3)
 
 
 @njit(cache=True)
@@ -200,31 +237,134 @@ def curl(path, theta, radius, helix):
     return out
 
 
-@njit(cache=True, fastmath=True)
-def splat_segments(px, depth, phi, size):
-    """Z-buffer polylines: every segment sampled at ≤ 0.7 px spacing, nearest wins.
+@njit(cache=True)
+def _to_pixel(x, y, z, cam, focal, half):
+    """One world point through the SPEC camera, as hairnet.camera.project computes it.
 
-    px : (n, p, 2) float64 pixel (col, row); depth : (n, p) float64 metres;
-    phi : (n, p − 1) float32 value carried by each segment; size : image side, pixels
-    returns : zbuf (size, size) float64 (inf where empty), value (size, size) float32
+    cam : (3, 4) float64 [R | t]: camera point = R · p + t (see render.camera_matrix)
+    returns : col, row (pixels, row 0 at the top), depth (metres in front of the camera)
+
+    Compiled without fastmath, so that the products and quotients round as numpy's do.
     """
-    zbuf = np.full((size, size), np.inf)
-    out = np.zeros((size, size), np.float32)
-    n, p, _ = px.shape
+    cx = cam[0, 0] * x + cam[0, 1] * y + cam[0, 2] * z + cam[0, 3]
+    cy = cam[1, 0] * x + cam[1, 1] * y + cam[1, 2] * z + cam[1, 3]
+    depth = -(cam[2, 0] * x + cam[2, 1] * y + cam[2, 2] * z + cam[2, 3])
+    safe = depth if depth > 1e-6 else 1e-6
+    return half + focal * cx / safe, half - focal * cy / safe, depth
+
+
+@njit(cache=True, fastmath=True)
+def splat_strands(strands, cam, focal, zbuf, dcol, drow):
+    """Project polylines and z-buffer their segments, sampled at ≤ 0.7 px, nearest wins.
+
+    Replaces project → per-segment direction → splat over (n, p) float64 temporaries
+    (~35 ms per view for 11,000 × 100 points on one core, against ~110 ms, and no BLAS
+    threads fighting the other workers): each point is projected once, in registers, and
+    a pixel keeps its winning segment's pixel vector; its angle is taken afterwards, per
+    pixel, by hairnet.orientation.direction_angle. Buffers are updated in place, so
+    calls for several strand sets in turn equal one call on their concatenation.
+
+    strands : (n, p, 3) float, metres, world frame
+    cam : (3, 4) float64 camera matrix; focal : pixels
+    zbuf : (size, size) float64 metres (inf where empty), updated
+    dcol, drow : (size, size) float32, the winning segment's (Δcol, Δrow) in pixels, from
+        float32 pixel positions as before; updated
+    """
+    size = zbuf.shape[0]
+    half = size / 2
+    n, p, _ = strands.shape
     for i in range(n):
+        x0, y0, z0 = _to_pixel(
+            strands[i, 0, 0], strands[i, 0, 1], strands[i, 0, 2], cam, focal, half
+        )
         for j in range(p - 1):
-            x0, y0, z0 = px[i, j, 0], px[i, j, 1], depth[i, j]
-            x1, y1, z1 = px[i, j + 1, 0], px[i, j + 1, 1], depth[i, j + 1]
-            steps = int(math.ceil(max(abs(x1 - x0), abs(y1 - y0)) / 0.7))
-            steps = min(max(steps, 1), 64)
-            for s in range(steps):
-                t = (s + 0.5) / steps
-                z = z0 + (z1 - z0) * t
-                if z <= 0:
-                    continue
-                c = int(math.floor(x0 + (x1 - x0) * t))
-                r = int(math.floor(y0 + (y1 - y0) * t))
-                if 0 <= c < size and 0 <= r < size and z < zbuf[r, c]:
-                    zbuf[r, c] = z
-                    out[r, c] = phi[i, j]
-    return zbuf, out
+            x1, y1, z1 = _to_pixel(
+                strands[i, j + 1, 0], strands[i, j + 1, 1], strands[i, j + 1, 2], cam, focal, half
+            )
+            if z0 > 0 or z1 > 0:  # a segment wholly behind the camera draws nothing
+                dc = np.float32(x1) - np.float32(x0)
+                dr = np.float32(y1) - np.float32(y0)
+                steps = int(math.ceil(max(abs(x1 - x0), abs(y1 - y0)) / 0.7))
+                steps = min(max(steps, 1), 64)
+                for s in range(steps):
+                    t = (s + 0.5) / steps
+                    z = z0 + (z1 - z0) * t
+                    c = int(math.floor(x0 + (x1 - x0) * t))
+                    r = int(math.floor(y0 + (y1 - y0) * t))
+                    # `&`, not `and`: one branch instead of five (~20 % faster)
+                    if (z > 0) & (c >= 0) & (c < size) & (r >= 0) & (r < size):
+                        if z < zbuf[r, c]:
+                            zbuf[r, c] = z
+                            dcol[r, c] = dc
+                            drow[r, c] = dr
+            x0, y0, z0 = x1, y1, z1
+
+
+@njit(cache=True)
+def visibility(points, cam, focal, zbuf, tol):
+    """SPEC §4 visibility, compiled (see hairnet.render.visibility).
+
+    points : (m, 3) float, metres, world frame; zbuf : (size, size) float64 nearest depth
+    returns : (m,) bool; points outside the image are invisible
+    """
+    size = zbuf.shape[0]
+    out = np.zeros(points.shape[0], np.bool_)
+    for i in range(points.shape[0]):
+        x, y, depth = _to_pixel(points[i, 0], points[i, 1], points[i, 2], cam, focal, size / 2)
+        c = math.floor(x)
+        r = math.floor(y)
+        if 0 <= c < size and 0 <= r < size and depth > 0:
+            out[i] = depth <= zbuf[int(r), int(c)] + tol
+    return out
+
+
+@njit(cache=True)
+def body_depth(cam, focal, ell, size, image_size):
+    """Depth of the bust at every pixel centre by exact ray casting (see
+    hairnet.render.body_depth, whose arithmetic this follows ray by ray, to rounding).
+
+    cam : (3, 4) float64 camera matrix; focal : pixels; ell : (K, 6) float64 ellipsoids
+    size : rays per side over the image_size-px image
+    returns : (size, size) float64 metres, inf where the ray misses
+
+    ~2 ms per 256×256 view, against ~10 ms for the numpy (size, size, 3) temporaries.
+    """
+    out = np.full((size, size), np.inf)
+    # camera origin in the world: R^T (0 − t), the camera sitting at the scene's origin
+    ox = -(cam[0, 0] * cam[0, 3] + cam[1, 0] * cam[1, 3] + cam[2, 0] * cam[2, 3])
+    oy = -(cam[0, 1] * cam[0, 3] + cam[1, 1] * cam[1, 3] + cam[2, 1] * cam[2, 3])
+    oz = -(cam[0, 2] * cam[0, 3] + cam[1, 2] * cam[1, 3] + cam[2, 2] * cam[2, 3])
+    # per ellipsoid: the origin in its normalised space, |o|² − 1, inverse radii
+    k_ = ell.shape[0]
+    o = np.empty((k_, 3))
+    oc = np.empty(k_)
+    inv = 1.0 / ell[:, 3:6]
+    for k in range(k_):
+        o[k, 0] = (ox - ell[k, 0]) / ell[k, 3]
+        o[k, 1] = (oy - ell[k, 1]) / ell[k, 4]
+        o[k, 2] = (oz - ell[k, 2]) / ell[k, 5]
+        oc[k] = o[k, 0] * o[k, 0] + o[k, 1] * o[k, 1] + o[k, 2] * o[k, 2] - 1.0
+    scale = image_size / size
+    half = image_size / 2
+    for r in range(size):
+        for c in range(size):
+            ux = ((c + 0.5) * scale - half) / focal
+            uy = -((r + 0.5) * scale - half) / focal
+            norm = math.sqrt(ux * ux + uy * uy + 1.0)
+            ux, uy, uz = ux / norm, uy / norm, -1.0 / norm
+            # world direction R^T · u
+            wx = ux * cam[0, 0] + uy * cam[1, 0] + uz * cam[2, 0]
+            wy = ux * cam[0, 1] + uy * cam[1, 1] + uz * cam[2, 1]
+            wz = ux * cam[0, 2] + uy * cam[1, 2] + uz * cam[2, 2]
+            best = np.inf
+            for k in range(k_):
+                ax, ay, az = wx * inv[k, 0], wy * inv[k, 1], wz * inv[k, 2]
+                a = ax * ax + ay * ay + az * az
+                b = ax * o[k, 0] + ay * o[k, 1] + az * o[k, 2]
+                disc = b * b - a * oc[k]
+                if disc > 0:
+                    t = (-b - math.sqrt(disc)) / a
+                    if 0 < t < best:
+                        best = t
+            out[r, c] = best * -uz
+    return out

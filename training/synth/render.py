@@ -16,8 +16,7 @@ import numpy as np
 
 from hairnet import orientation
 from hairnet.bust import Bust
-from hairnet.camera import IMAGE_SIZE, View, project
-from hairnet.render import body_depth, visibility
+from hairnet.camera import CAMERA_Z, FOCAL_PX, IMAGE_SIZE, View, model_matrix
 
 from . import kernels
 from .grow import Hairstyle
@@ -32,16 +31,35 @@ class Render:
     hair_depth: np.ndarray  # (256, 256) float64 metres, inf where no hair
 
 
-def hair_zbuffer(strands: np.ndarray, view: View) -> tuple[np.ndarray, np.ndarray]:
+def camera_matrix(view: View) -> np.ndarray:
+    """(3, 4) float64 [R | t]: world point p → camera point R · p + t, metres.
+
+    The affine part of hairnet.camera.to_camera, for the compiled kernels.
+    """
+    m = model_matrix(view)
+    cam = np.empty((3, 4))
+    cam[:, :3] = m[:3, :3]
+    cam[:, 3] = m[:3, 3] - [0.0, 0.0, CAMERA_Z]
+    return cam
+
+
+def hair_zbuffer(strand_sets: list[np.ndarray], view: View) -> tuple[np.ndarray, np.ndarray]:
     """Z-buffer the strands' segments, carrying each segment's 2D direction.
 
-    strands : (n, p, 3) float, metres
+    strand_sets : list of (n, p, 3) float arrays, metres, drawn in turn (as if
+        concatenated, without the copy)
     returns : depth (256, 256) float64 (inf where empty); phi (256, 256) float32 radians
+        (0 where empty)
     """
-    px, depth = project(strands, view)  # (n, p, 2), (n, p)
-    seg = np.diff(px.astype(np.float32), axis=1)  # (n, p-1, 2); float32 atan2 is ~3× faster
-    phi_seg = orientation.direction_angle(seg[..., 0], seg[..., 1])
-    return kernels.splat_segments(px, depth, phi_seg, IMAGE_SIZE)
+    cam = camera_matrix(view)
+    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+    dcol = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    drow = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    for strands in strand_sets:
+        kernels.splat_strands(strands, cam, FOCAL_PX, zbuf, dcol, drow)
+    # one angle per pixel instead of one per segment; float32 atan2 as before
+    phi = np.where(np.isfinite(zbuf), orientation.direction_angle(dcol, drow), np.float32(0))
+    return zbuf, phi
 
 
 def render(
@@ -56,8 +74,10 @@ def render(
     noise_deg : std of the per-pixel direction noise in degrees; None draws it from
         U(0, 12°) with `rng`; 0 renders clean directions (tests, previews)
     """
-    hair_z, phi = hair_zbuffer(hair.render_strands(), view)
-    body_z = body_depth(view, bust)
+    hair_z, phi = hair_zbuffer([hair.strands, hair.grid[hair.mask]], view)
+    cam = camera_matrix(view)
+    # compiled twins of hairnet.render.body_depth and .visibility (tests/synth/test_kernels)
+    body_z = kernels.body_depth(cam, FOCAL_PX, bust.ellipsoids, IMAGE_SIZE, IMAGE_SIZE)
     splat = np.isfinite(hair_z) & (hair_z < body_z)
     # close the gaps between rendered strands, as a photo's hair mask is solid
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
@@ -82,8 +102,8 @@ def render(
     )
     image = orientation.encode(phi, label)
     nearest = np.minimum(hair_z, body_z)
-    visible = visibility(hair.grid, view, nearest)
-    visible &= hair.mask[:, :, None]
+    visible = kernels.visibility(hair.grid.reshape(-1, 3), cam, FOCAL_PX, nearest, 0.05)
+    visible = visible.reshape(hair.grid.shape[:-1]) & hair.mask[:, :, None]  # SPEC §4 tol
     return Render(image=image, visible=visible, hair_depth=np.where(closed, hair_z, np.inf))
 
 
