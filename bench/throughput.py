@@ -14,12 +14,12 @@ hardware (target ≥ 80% at 16 clients, issue 6).
 from __future__ import annotations
 
 import argparse
+import http.client
 import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import httpx
 import numpy as np
 
 from bench._common import model_dir, orientation_png, service
@@ -64,23 +64,48 @@ def ceilings(
     return model_rps, rate(full)
 
 
+def multipart(fields: dict[str, str], name: str, filename: str, data: bytes) -> tuple[bytes, str]:
+    """(body, content type) of a multipart/form-data request with one file."""
+    boundary = "hairnet-bench-boundary"
+    parts = [
+        f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'.encode()
+        for k, v in fields.items()
+    ]
+    parts.append(
+        f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"; '
+        f'filename="{filename}"\r\nContent-Type: image/png\r\n\r\n'.encode()
+        + data
+        + f"\r\n--{boundary}--\r\n".encode()
+    )
+    return b"".join(parts), f"multipart/form-data; boundary={boundary}"
+
+
 def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tuple[float, int]:
-    """(requests per second, errors) of `clients` closed-loop clients for `seconds`."""
-    png = orientation_png()
-    data = {"input": "orientation", "strands": str(strands), "format": fmt}
+    """(requests per second, errors) of `clients` closed-loop clients for `seconds`.
+
+    The clients share the machine's cores with the service, so each sends one request
+    encoded in advance over a keep-alive http.client connection and reads the answer
+    without parsing it: about 0.3 ms of CPU a request, where httpx took 1–2 ms.
+    """
+    host, port = url.removeprefix("http://").split(":")
+    fields = {"input": "orientation", "strands": str(strands), "format": fmt}
+    body, content_type = multipart(fields, "image", "o.png", orientation_png())
     done, errors = [0], [0]
     lock = threading.Lock()
     t_end = time.monotonic() + seconds
 
     def loop() -> None:
-        with httpx.Client(timeout=120) as c:
+        conn = http.client.HTTPConnection(host, int(port), timeout=120)
+        try:
             while time.monotonic() < t_end:
-                r = c.post(
-                    url + "/reconstruct", files={"image": ("o.png", png, "image/png")}, data=data
-                )
+                conn.request("POST", "/reconstruct", body, {"Content-Type": content_type})
+                r = conn.getresponse()
+                r.read()
                 with lock:
-                    done[0] += r.status_code == 200
-                    errors[0] += r.status_code != 200
+                    done[0] += r.status == 200
+                    errors[0] += r.status != 200
+        finally:
+            conn.close()
 
     t0 = time.monotonic()
     with ThreadPoolExecutor(clients) as pool:

@@ -125,8 +125,9 @@ def bilinear_matrix(n_out: int, n_in: int) -> np.ndarray:
 def upsample(features: np.ndarray, height: int, width: int) -> np.ndarray:
     """Bilinear upsampling of strand features onto an H×W scalp grid.
 
-    Separable: two matrix products, (H, 32) on the rows and (32, W) on the columns.
-    Measured on 2 busy cores, C = 512: 3 ms to 34², 26 ms to 98², 45–65 ms to 174².
+    Separable: the (32, W) product on the columns as one matrix product over all rows of
+    all channels, then the (H, 32) one on the rows as a batched product that writes the C
+    order directly. 7.7 ms to 174² for C = 256 on 2 cores (an einsum took 25 ms).
 
     features : (N, C, h, w) float32
     returns : (N, C, height, width) float32, C order
@@ -136,7 +137,5 @@ def upsample(features: np.ndarray, height: int, width: int) -> np.ndarray:
         return features
     a_h = bilinear_matrix(height, h)
     a_w = bilinear_matrix(width, w)
-    if height * width <= 64 * 64:
-        return np.ascontiguousarray(np.matmul(np.matmul(a_h, features), a_w.T))
     cols = (features.reshape(-1, w) @ a_w.T).reshape(n, c, h, width)  # (N, C, h, W)
-    return np.einsum("Hh,nchw->ncHw", a_h, cols, optimize=True)
+    return np.matmul(a_h, cols)  # (H, h) @ (N, C, h, W) → (N, C, H, W)

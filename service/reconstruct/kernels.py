@@ -3,11 +3,13 @@ time.
 
 In numpy the same steps made about 30 full passes over the (n, 100, 3) arrays and took
 about 1.1 s for 30K strands. Here each strand is loaded into a few small coordinate-major
-buffers ((3, p): x, y, z rows), so that the loops over its points are branch-free and the
-compiler turns them into SIMD code; only the frame recurrence and the rare inside-the-bust
-fix-ups run point by point. The maths is the one of `service.reconstruct.refine`
-(docstrings there); tests compare the result with the numpy references in
-`hairnet.strands` and `hairnet.bust`.
+buffers ((3, p): x, y, z rows) that stay in the L1 cache, and gathered from the strand
+decoder's layout 16 strands at a time (a strand alone is a column of that layout, 400
+reads far apart). Numba's compiler vectorises little of it (indexing 2-D buffers defeats
+its loop vectoriser, as checked in the assembly), so it runs as scalar code at about
+50 ns a point. The maths is the one of `service.reconstruct.refine` (docstrings there);
+tests compare the result with the numpy references in `hairnet.strands` and
+`hairnet.bust`.
 
 Every function releases the GIL (`nogil`), so `refine.reconstruct` can run slices of the
 strands in threads without numba's own threading layer, which must not be entered from
@@ -21,11 +23,12 @@ import math
 import numpy as np
 from numba import njit
 
-from hairnet.collide import outside, push_inside
+from hairnet.collide import push_rows
 
 GOLDEN = 0.6180339887  # per-strand curl phases: frac(seed · φ⁻¹) spreads them evenly
 CURL_BLUR_SIGMA = 2.0  # points; the curl radius is blurred along the strand
 CURL_BLUR_RADIUS = 6  # = ceil(3 σ)
+BLOCK = 16  # strands gathered together from the decoder layout (one 64-byte line a row)
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
@@ -68,7 +71,7 @@ def curl_radius(
 ):
     """Helix radius that restores the curvature the strand lacks (see `refine`).
 
-    y : (3, p) float64 metres; predicted : (p, M) float metres, this strand in column
+    y : (3, p) float64 metres; predicted : (p, B) float metres, this strand in column
         col_index
     blur : (2·6 + 1,) float64 Gaussian weights; fade : (p,) float64 root fade-in
     writes dtheta : (p,) float64 radians per point; radius : (p,) float64 metres;
@@ -219,6 +222,8 @@ def refine_strands(
     """
     n, p = cells.shape[0], curvatures.shape[0]
     r = (smooth_weights.shape[0] - 1) // 2
+    pos_tile = np.empty((3 * p, BLOCK), np.float32)
+    curv_tile = np.empty((p, BLOCK), np.float32)
     x = np.empty((3, p + 2 * r))
     y = np.empty((3, p))
     t = np.empty((3, p))
@@ -234,30 +239,40 @@ def refine_strands(
     for j in range(p):
         f = min(j / fade_len, 1.0)
         fade[j] = f * f * (3.0 - 2.0 * f)  # smoothstep from the root
-    for i in range(n):
-        for d in range(3):
-            x[d, r] = roots[i, d]  # the root is where the scalp table says
-            for j in range(1, p):
-                x[d, r + j] = roots[i, d] + positions[3 * j + d, cells[i]]
-        curled = False
+    for start in range(0, n, BLOCK):
+        # Gather a block of strands row by row: a strand alone is a column of the layout,
+        # 400 reads 4·M bytes apart (4× slower than this at 30K strands).
+        b = min(BLOCK, n - start)
+        for row in range(3 * p):
+            for k in range(b):
+                pos_tile[row, k] = positions[row, cells[start + k]]
         if refine:
-            smooth_rows(x, smooth_weights, y)
-            curled = curl_radius(
-                y, curvatures, cells[i], threshold, period, max_radius, blur_weights, fade,
-                dtheta, raw, radius,
-            )  # fmt: skip
-            if curled:
-                parallel_frames(y, t, normal, m)
-                phase = 2.0 * math.pi * ((seeds[i] * GOLDEN) % 1.0)
-                add_helix(y, t, normal, radius, dtheta, phase, c, s)
-        else:
+            for row in range(p):
+                for k in range(b):
+                    curv_tile[row, k] = curvatures[row, cells[start + k]]
+        for k in range(b):
+            i = start + k
             for d in range(3):
-                for j in range(p):
-                    y[d, j] = x[d, r + j]
-        for j in range(1, p):  # push out of the bust; the root stays on the scalp table
-            if not outside(y[0, j], y[1, j], y[2, j], col, margin):
-                y[0, j], y[1, j], y[2, j] = push_inside(y[0, j], y[1, j], y[2, j], col, margin, 16)
-        for j in range(p):
-            radius_out[i, j] = radius[j] if curled else 0.0
-            for d in range(3):
-                out[i, j, d] = y[d, j]
+                x[d, r] = roots[i, d]  # the root is where the scalp table says
+                for j in range(1, p):
+                    x[d, r + j] = roots[i, d] + pos_tile[3 * j + d, k]
+            curled = False
+            if refine:
+                smooth_rows(x, smooth_weights, y)
+                curled = curl_radius(
+                    y, curv_tile, k, threshold, period, max_radius, blur_weights, fade,
+                    dtheta, raw, radius,
+                )  # fmt: skip
+                if curled:
+                    parallel_frames(y, t, normal, m)
+                    phase = 2.0 * math.pi * ((seeds[i] * GOLDEN) % 1.0)
+                    add_helix(y, t, normal, radius, dtheta, phase, c, s)
+            else:
+                for d in range(3):
+                    for j in range(p):
+                        y[d, j] = x[d, r + j]
+            push_rows(y, col, margin, 1, dtheta)  # the root stays; dtheta is free scratch
+            for j in range(p):
+                radius_out[i, j] = radius[j] if curled else 0.0
+                for d in range(3):
+                    out[i, j, d] = y[d, j]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hairnet.bust import Bust
-from hairnet.collide import colliders, outside, push_inside
+from hairnet.collide import colliders, outside, push_inside, push_rows
 
 BUST = Bust()
 
@@ -22,3 +22,15 @@ def test_outside_and_push_inside_match_the_bust():
     )
     np.testing.assert_allclose(pushed, BUST.push_out(pts, 0.002), atol=1e-12)
     assert not BUST.inside(pushed, 0.002 - 1e-9).any()
+
+
+def test_push_rows_matches_the_point_by_point_push():
+    rng = np.random.default_rng(3)
+    rows = rng.normal([0, 1.6, 0], [0.1, 0.2, 0.1], (300, 3)).T.copy()  # (3, p)
+    col = colliders(BUST.ellipsoids)
+    pushed = rows.copy()
+    push_rows(pushed, col, 0.002, 1, np.empty(rows.shape[1]))
+    np.testing.assert_array_equal(pushed[:, 0], rows[:, 0])  # point 0 is left alone
+    want = BUST.push_out(rows.T[1:], 0.002)
+    np.testing.assert_allclose(pushed.T[1:], want, atol=1e-12)
+    assert BUST.inside(rows.T[1:], 0.002).mean() > 0.2  # the test moves points
