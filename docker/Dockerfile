@@ -40,7 +40,6 @@ FROM ${BASE}
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    MALLOC_ARENA_MAX=2 \
     HAIRNET_HOST=0.0.0.0 \
     HAIRNET_PORT=8000 \
     HAIRNET_MODEL_DIR=/app/models/hairnet-v1
@@ -50,13 +49,16 @@ RUN (getent group hairnet || groupadd --system --gid 10001 hairnet) \
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=deps /src /app
 WORKDIR /app
-# numba compiles the reconstruction kernel once, here, into a cache the service user can read
-ENV NUMBA_CACHE_DIR=/var/cache/hairnet-numba
-RUN python3 -c "from service.reconstruct.refine import warm_up; warm_up()" \
- && chmod -R a+rwX "${NUMBA_CACHE_DIR}"
+# numba compiles the reconstruction kernel once, here. Its cache must sit in a writable
+# folder even to be read, and compose runs the image with a read-only root, so the
+# compiled cache is built in /opt and copied to /tmp (a tmpfs there) at each start.
+RUN NUMBA_CACHE_DIR=/opt/hairnet-numba \
+    python3 -c "from service.reconstruct.refine import warm_up; warm_up()" \
+ && chmod -R a+rX /opt/hairnet-numba
+ENV NUMBA_CACHE_DIR=/tmp/hairnet-numba
 USER 10001:10001
 EXPOSE 8000
 STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=10s --timeout=3s --start-period=60s --retries=3 \
     CMD ["python3", "-c", "import sys, urllib.request as u; sys.exit(0 if u.urlopen('http://127.0.0.1:8000/readyz', timeout=2).status == 200 else 1)"]
-CMD ["python3", "-m", "service"]
+CMD ["sh", "-c", "cp -r /opt/hairnet-numba /tmp/ && exec python3 -m service"]

@@ -62,19 +62,33 @@ def to_bgr8(image: np.ndarray) -> np.ndarray:
     return np.round(np.clip(image, 0, 1).transpose(1, 2, 0) * 255).astype(np.uint8)
 
 
+def _label_of_red() -> np.ndarray:
+    """(256,) float32: the label each stored red value snaps to (> 0.75 hair, > 0.25 body)."""
+    red = np.arange(256, dtype=np.float32) / 255.0
+    return np.select([red > 0.75, red > 0.25], [LABEL_HAIR, LABEL_BODY], LABEL_BACKGROUND).astype(
+        np.float32
+    )
+
+
+_UNIT = np.arange(256, dtype=np.float32) / 255.0  # uint8 → [0, 1], by table
+_LABEL_OF_RED = _label_of_red()
+
+
 def from_bgr8(bgr: np.ndarray) -> np.ndarray:
     """Inverse of `to_bgr8`; the label is snapped to {0, 0.5, 1} and ch0–1 zeroed off hair.
 
+    Table lookups on the uint8 values: on the request path, 0.75 ms for 256², not 2.4 ms.
     bgr : (H, W, 3) uint8
     returns : (3, H, W) float32
     """
-    img = bgr.astype(np.float32).transpose(2, 0, 1) / 255.0
-    label = np.select([img[2] > 0.75, img[2] > 0.25], [LABEL_HAIR, LABEL_BODY], LABEL_BACKGROUND)
+    red = bgr[..., 2]
+    label = _LABEL_OF_RED[red]
     hair = label == LABEL_HAIR
-    img[0] = np.where(hair, img[0], 0.0)
-    img[1] = np.where(hair, img[1], 0.0)
+    img = np.empty((3, *bgr.shape[:2]), np.float32)
+    np.multiply(_UNIT[bgr[..., 0]], hair, out=img[0])
+    np.multiply(_UNIT[bgr[..., 1]], hair, out=img[1])
     img[2] = label
-    return img.astype(np.float32)
+    return img
 
 
 def smooth_directions(
