@@ -91,17 +91,24 @@ def model_matrix(view: View) -> np.ndarray:
     return m
 
 
+def camera_matrix(view: View) -> np.ndarray:
+    """(3, 4) float64 [R | t]: world point p → camera point R · p + t, metres (the form
+    compiled kernels take)."""
+    m = model_matrix(view)
+    return np.column_stack([m[:3, :3], m[:3, 3] - [0.0, 0.0, CAMERA_Z]])
+
+
 def to_camera(points: np.ndarray, view: View) -> np.ndarray:
     """World points to camera coordinates (camera at the origin looking toward -z).
 
     points : (..., 3) float, metres, world frame
     returns : (..., 3) float64, metres; depth is -z
     """
-    m = model_matrix(view)
+    cam = camera_matrix(view)
     pts = np.asarray(points)
     flat = pts.reshape(-1, 3).astype(np.float64, copy=False)
-    p = flat @ m[:3, :3].T  # a 2D product runs as one BLAS call (~10× a batched one)
-    p += m[:3, 3] - [0.0, 0.0, CAMERA_Z]
+    p = flat @ cam[:, :3].T  # a 2D product runs as one BLAS call (~10× a batched one)
+    p += cam[:, 3]
     return p.reshape(pts.shape)
 
 

@@ -241,7 +241,7 @@ def curl(path, theta, radius, helix):
 def _to_pixel(x, y, z, cam, focal, half):
     """One world point through the SPEC camera, as hairnet.camera.project computes it.
 
-    cam : (3, 4) float64 [R | t]: camera point = R · p + t (see render.camera_matrix)
+    cam : (3, 4) float64 [R | t]: camera point = R · p + t (hairnet.camera.camera_matrix)
     returns : col, row (pixels, row 0 at the top), depth (metres in front of the camera)
 
     Compiled without fastmath, so that the products and quotients round as numpy's do.

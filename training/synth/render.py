@@ -16,7 +16,7 @@ import numpy as np
 
 from hairnet import orientation
 from hairnet.bust import Bust
-from hairnet.camera import CAMERA_Z, FOCAL_PX, IMAGE_SIZE, View, model_matrix
+from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
 
 from . import kernels
 from .grow import Hairstyle
@@ -29,18 +29,6 @@ class Render:
     image: np.ndarray
     visible: np.ndarray
     hair_depth: np.ndarray  # (256, 256) float64 metres, inf where no hair
-
-
-def camera_matrix(view: View) -> np.ndarray:
-    """(3, 4) float64 [R | t]: world point p → camera point R · p + t, metres.
-
-    The affine part of hairnet.camera.to_camera, for the compiled kernels.
-    """
-    m = model_matrix(view)
-    cam = np.empty((3, 4))
-    cam[:, :3] = m[:3, :3]
-    cam[:, 3] = m[:3, 3] - [0.0, 0.0, CAMERA_Z]
-    return cam
 
 
 def hair_zbuffer(strand_sets: list[np.ndarray], view: View) -> tuple[np.ndarray, np.ndarray]:
