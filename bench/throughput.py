@@ -85,7 +85,8 @@ def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tupl
 
     The clients share the machine's cores with the service, so each sends one request
     encoded in advance over a keep-alive http.client connection and reads the answer
-    without parsing it: about 0.3 ms of CPU a request, where httpx took 1–2 ms.
+    without parsing it: measured 1.35 ms of client CPU a request at 1K strands, where an
+    httpx client took 5.3 ms.
     """
     host, port = url.removeprefix("http://").split(":")
     fields = {"input": "orientation", "strands": str(strands), "format": fmt}

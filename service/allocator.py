@@ -2,8 +2,7 @@
 
 A 30K-strand answer passes through buffers of 30–50 MB (upsampled features, the strand
 decoder's output, the strands, the file). glibc serves blocks that large with a fresh
-`mmap` and returns them on free, so every request pays the kernel's page faults again:
-about 25 ms per 36 MB copy on this project's machine, ~80 ms per 30K request in all.
+`mmap` and returns them on free, so every request pays the kernel's page faults again.
 Keeping freed memory in the heap (no mmap below 256 MB, no trimming below 1 GB) and one
 arena for all threads (the model runs in worker threads, whose own arenas cannot hold
 blocks this large) lets the next request reuse the pages: measured 48 → 11 ms for an

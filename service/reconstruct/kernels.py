@@ -7,7 +7,7 @@ buffers ((3, p): x, y, z rows) that stay in the L1 cache, and gathered from the 
 decoder's layout 16 strands at a time (a strand alone is a column of that layout, 400
 reads far apart). Numba's compiler vectorises little of it (indexing 2-D buffers defeats
 its loop vectoriser, as checked in the assembly), so it runs as scalar code at about
-50 ns a point. The maths is the one of `service.reconstruct.refine` (docstrings there);
+60 ns a point. The maths is the one of `service.reconstruct.refine` (docstrings there);
 tests compare the result with the numpy references in `hairnet.strands` and
 `hairnet.bust`.
 
