@@ -8,6 +8,11 @@ PIP    := $(PY) -m pip
 HOST   ?= 127.0.0.1
 PORT   ?= 8000
 
+# glibc: serve the 30–50 MB buffers of a 30K-strand answer from the heap and keep them,
+# instead of mapping and page-faulting them anew for every request (README, Settings)
+serve bench: export MALLOC_MMAP_THRESHOLD_ = 268435456
+serve bench: export MALLOC_TRIM_THRESHOLD_ = 1073741824
+
 .PHONY: serve test setup setup-dev web validator browser lint pytest openapi data train \
         export evaluate montage bench podman-smoke clean
 

@@ -16,7 +16,6 @@ from typing import Any
 import anyio
 import numpy as np
 
-from .allocator import keep_freed_memory
 from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
@@ -69,7 +68,6 @@ class Runtime:
         """Load the model (raises ModelLoadError naming the file), start the batcher, warm up."""
         from hairnet.formats import FORMATS
 
-        keep_freed_memory()  # before the model's and the batcher's threads exist
         model = await asyncio.to_thread(
             HairNetModel.load,
             settings.model_dir,
