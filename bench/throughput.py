@@ -1,14 +1,21 @@
-"""Requests per second of POST /reconstruct with 1, 4 and 16 concurrent clients, batching
-on and off, beside the offline ceiling measured in-process.
+"""Requests per second of POST /reconstruct beside the model's in-process ceiling.
+
+1, 4 and 16 concurrent clients, batching on and off, against `python -m service`.
 
     python -m bench.throughput [--model DIR] [--precision fp32|int8] [--strands 1024]
-                               [--seconds 10] [--clients 1,4,16]
+                               [--seconds 4] [--rounds 3] [--clients 1,4,16]
+                               [--threads N] [--workers N]
 
-Ceilings (no HTTP, same threads): `model` = the batched network alone (encoder, decoder,
-upsampling, strand decoder) at the service's max batch; `pipeline` = that plus the
+Ceilings (no HTTP, same thread settings as the service): `model` = the batched network
+alone (encoder, decoder, upsampling, strand decoder) at the service's max batch, run by
+`--workers` threads at once as the service's model workers run; `pipeline` = that plus the
 per-request reconstruction (§3.4) and file export, which the service runs for every
-request. The ratio service / pipeline ceiling shows how close the service comes to the
-hardware (target ≥ 80% at 16 clients, issue 6).
+request. The target of issue 6 is service / model ≥ 80% at 16 clients.
+
+This machine's speed drifts by up to 2× within a minute (shared host), so one ceiling
+measured at the start says little about a load run a minute later. Every round therefore
+measures both ceilings and then each client count, in windows of `--seconds`, and a ratio
+is taken within its round; the table gives the median over the rounds, and the spread.
 """
 
 from __future__ import annotations
@@ -16,8 +23,10 @@ from __future__ import annotations
 import argparse
 import http.client
 import os
+import statistics
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -26,9 +35,11 @@ from bench._common import model_dir, orientation_png, service
 
 
 def ceilings(
-    folder, precision: str, strands: int, batch: int, seconds: float, threads: int, fmt: str
-) -> tuple[float, float]:
-    """(model-only, full pipeline) requests per second, in-process."""
+    folder, precision: str, strands: int, batch: int, threads: int, workers: int, fmt: str
+) -> tuple[Callable[[float], float], Callable[[float], float]]:
+    """(model-only, full pipeline) rate functions: seconds → requests per second, in-process."""
+    from threadpoolctl import threadpool_limits
+
     from hairnet.formats import FORMATS
     from service.inference.model import HairNetModel
     from service.inference.work import StrandJob, run_batch
@@ -36,20 +47,16 @@ def ceilings(
     from service.reconstruct.density import GridCache
     from service.reconstruct.refine import RefineParams, reconstruct
 
+    threadpool_limits(1, user_api="blas")  # as the service does (HAIRNET_BLAS_THREADS)
     model = HairNetModel.load(folder, precision, threads, 1)
     grid = GridCache(model.bust, model.scalp)(strands)
     image = orientation_upload(orientation_png())
     jobs = [StrandJob(image=image, grid=grid)] * batch
     run_batch(model, jobs)  # warm
-
-    def rate(fn) -> float:
-        n, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            n += fn()
-        return n / (time.perf_counter() - t0)
-
-    model_rps = rate(lambda: len(run_batch(model, jobs)))
     params = RefineParams()
+
+    def network() -> int:
+        return len(run_batch(model, jobs))
 
     def full() -> int:
         outs = run_batch(model, jobs)
@@ -61,7 +68,23 @@ def ceilings(
             FORMATS[fmt].dumps(s)
         return len(outs)
 
-    return model_rps, rate(full)
+    def rate(fn: Callable[[], int]) -> Callable[[float], float]:
+        def measure(seconds: float) -> float:
+            counts = [0] * workers
+            t_end = time.perf_counter() + seconds
+
+            def loop(k: int) -> None:
+                while time.perf_counter() < t_end:
+                    counts[k] += fn()
+
+            t0 = time.perf_counter()
+            with ThreadPoolExecutor(workers) as pool:
+                list(pool.map(loop, range(workers)))
+            return sum(counts) / (time.perf_counter() - t0)
+
+        return measure
+
+    return rate(network), rate(full)
 
 
 def multipart(fields: dict[str, str], name: str, filename: str, data: bytes) -> tuple[bytes, str]:
@@ -116,52 +139,73 @@ def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tupl
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default=None)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n".join(__doc__.split("\n")[1:]),
+    )  # fmt: skip
+    p.add_argument("--model", default=None, help="model folder (default: the shipped one)")
     p.add_argument("--precision", default="fp32", choices=["fp32", "int8"])
-    p.add_argument("--strands", type=int, default=1024)
-    p.add_argument("--format", default="data")
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--clients", default="1,4,16")
+    p.add_argument("--strands", type=int, default=1024, help="strands a request asks for")
+    p.add_argument("--format", default="data", help="answer format of the requests")
+    p.add_argument("--seconds", type=float, default=4.0, help="length of one window, s")
+    p.add_argument("--rounds", type=int, default=3, help="rounds of (ceilings, clients)")
+    p.add_argument("--clients", default="1,4,16", help="comma-separated client counts")
     p.add_argument("--max-batch", type=int, default=8)
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 2, help="onnxruntime")
+    p.add_argument("--workers", type=int, default=1, help="model workers")
     a = p.parse_args()
     folder = model_dir(a.model)
-    model_rps, pipe_rps = ceilings(
-        folder, a.precision, a.strands, a.max_batch, a.seconds, a.threads, a.format
+    model_rate, pipe_rate = ceilings(
+        folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
     )
+    clients = list(map(int, a.clients.split(",")))
     print(
         f"model {folder} ({a.precision}), {a.strands} strands, format {a.format}, "
-        f"{a.threads} threads"
-    )
-    print(
-        f"offline ceiling, batch {a.max_batch}: model {model_rps:.1f} req/s, "
-        f"pipeline (+ reconstruct + export) {pipe_rps:.1f} req/s"
-    )
-    print(
-        f"{'batching':>9} {'clients':>8} {'req/s':>8} {'errors':>7} {'vs model':>9} "
-        f"{'vs pipeline':>12}"
+        f"{a.threads} onnxruntime threads × {a.workers} workers, batch ≤ {a.max_batch}, "
+        f"{a.rounds} rounds of {a.seconds:g} s windows"
     )
     modes = {
         "on": {"HAIRNET_MAX_BATCH": str(a.max_batch), "HAIRNET_MAX_WAIT_MS": "5"},
         "off": {"HAIRNET_MAX_BATCH": "1", "HAIRNET_MAX_WAIT_MS": "0"},
     }
+    rows: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
+    ceiling_rows: list[tuple[float, float]] = []
     for mode, extra in modes.items():
         env = {
             "HAIRNET_MODEL_DIR": str(folder),
             "HAIRNET_PRECISION": a.precision,
             "HAIRNET_INTRA_OP_THREADS": str(a.threads),
+            "HAIRNET_WORKERS": str(a.workers),
             "HAIRNET_QUEUE_SIZE": "256",
             **extra,
         }
         with service(env) as url:
             load(url, 2, 1.0, a.strands, a.format)  # warm
-            for clients in map(int, a.clients.split(",")):
-                rps, errors = load(url, clients, a.seconds, a.strands, a.format)
-                print(
-                    f"{mode:>9} {clients:>8} {rps:>8.1f} {errors:>7} "
-                    f"{rps / model_rps:>8.0%} {rps / pipe_rps:>11.0%}"
-                )
+            for _ in range(a.rounds):
+                model_rps, pipe_rps = model_rate(a.seconds), pipe_rate(a.seconds)
+                ceiling_rows.append((model_rps, pipe_rps))
+                for n in clients:
+                    rps, errors = load(url, n, a.seconds, a.strands, a.format)
+                    if errors:
+                        raise SystemExit(f"{errors} requests failed ({mode}, {n} clients)")
+                    rows.setdefault((mode, n), []).append(
+                        (rps, rps / model_rps, rps / pipe_rps)
+                    )
+    med = statistics.median
+    print(
+        f"offline ceiling (median of {len(ceiling_rows)} windows): "
+        f"model {med(r[0] for r in ceiling_rows):.1f} req/s "
+        f"({min(r[0] for r in ceiling_rows):.1f}–{max(r[0] for r in ceiling_rows):.1f}), "
+        f"pipeline (+ reconstruct + export) {med(r[1] for r in ceiling_rows):.1f} req/s"
+    )
+    print(f"{'batching':>9} {'clients':>8} {'req/s':>8} {'vs model':>16} {'vs pipeline':>12}")
+    for (mode, n), runs in rows.items():
+        ratios = [r[1] for r in runs]
+        print(
+            f"{mode:>9} {n:>8} {med(r[0] for r in runs):>8.1f} "
+            f"{med(ratios):>7.0%} ({min(ratios):.0%}–{max(ratios):.0%}) "
+            f"{med(r[2] for r in runs):>11.0%}"
+        )
 
 
 if __name__ == "__main__":

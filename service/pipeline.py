@@ -119,6 +119,19 @@ def prepare(
     return Prepared(image, timings, dict(result.debug_png) if debug else None)
 
 
+def prepare_job(
+    runtime: Runtime,
+    data: bytes,
+    mask: bytes | None,
+    kind: str,
+    settings: Settings,
+    debug: bool,
+    strands: int,
+) -> tuple[Prepared, StrandGrid]:
+    """`prepare` and the strand grid of `strands` in one worker-thread hop (runs in one)."""
+    return prepare(data, mask, kind, settings, debug), runtime.grids(strands)
+
+
 def debug_json(pngs: dict[str, bytes] | None) -> dict | None:
     """PNG bytes → base64 strings for the JSON answer."""
     if pngs is None:
@@ -174,6 +187,33 @@ def finish(runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool) 
     )
 
 
+@dataclass
+class Delivered:
+    """One hairstyle's strands as the answer carries them, and the two stages' seconds.
+
+    payload : file bytes (binary formats), or `strands_json`'s value (format json)
+    """
+
+    payload: object
+    reconstruct_s: float
+    export_s: float
+
+
+def deliver(
+    runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool, fmt: str, bust: bool
+) -> Delivered:
+    """Network output → answer payload: `finish`, then `export` or `strands_json`, in one
+    worker-thread hop (runs in one; each hop costs the event loop and a thread wake-up)."""
+    t0 = time.perf_counter()
+    hair = finish(runtime, out, grid, refine)
+    t1 = time.perf_counter()
+    if fmt == "json":
+        payload = strands_json(hair)
+    else:
+        payload = export(runtime, fmt, hair, out.latent, grid, bust)
+    return Delivered(payload, t1 - t0, time.perf_counter() - t1)
+
+
 # ---------------------------------------------------------------------- files
 def export(
     runtime: Runtime,
@@ -221,12 +261,15 @@ def strands_json(strands: np.ndarray):
 __all__ = [
     "POINTS",
     "Prepared",
+    "Delivered",
     "check_strands",
     "debug_json",
+    "deliver",
     "export",
     "finish",
     "in_thread",
     "prepare",
+    "prepare_job",
     "read_upload",
     "run_jobs",
     "strands_json",

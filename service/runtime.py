@@ -66,8 +66,13 @@ class Runtime:
     @classmethod
     async def start(cls, settings: Settings, metrics: Metrics) -> Runtime:
         """Load the model (raises ModelLoadError naming the file), start the batcher, warm up."""
+        from threadpoolctl import threadpool_limits
+
         from hairnet.formats import FORMATS
 
+        # OpenBLAS's idle threads spin after each matrix product and take the cores from
+        # onnxruntime: one BLAS thread made a 1K-strand batch 31 → 22 ms, 30K 284 → 246 ms
+        threadpool_limits(settings.blas_threads, user_api="blas")
         model = await asyncio.to_thread(
             HairNetModel.load,
             settings.model_dir,

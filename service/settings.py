@@ -61,6 +61,12 @@ class Settings(BaseSettings):
         description="onnxruntime threads inside one graph run (default: the CPU cores).",
     )
     inter_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime inter-op threads.")
+    blas_threads: int = Field(
+        1,
+        ge=1,
+        le=256,
+        description="numpy's BLAS threads (feature upsampling); more spin and slow the model.",
+    )
     warmup: bool = Field(True, description="Run one batch before turning ready.")
 
     # ---------------------------------------------------------------- batching

@@ -211,36 +211,16 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
         runtime, [StrandJob(latent=z, grid=grid) for z in blends], deadline
     )
     timings["model"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    hairs = [
+    answers = [
         await pipeline.in_thread(
-            deadline, pipeline.finish, runtime, out, grid, req.refine, limiter=runtime.cpu
-        )
+            deadline, pipeline.deliver, runtime, out, grid, req.refine, req.format, req.bust,
+            limiter=runtime.cpu,
+        )  # fmt: skip
         for out in outs
     ]
-    timings["reconstruct"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    if req.format == "json":
-        lists = [
-            await pipeline.in_thread(deadline, pipeline.strands_json, h, limiter=runtime.cpu)
-            for h in hairs
-        ]
-    else:
-        files = [
-            await pipeline.in_thread(
-                deadline,
-                pipeline.export,
-                runtime,
-                req.format,
-                h,
-                o.latent,
-                grid,
-                req.bust,
-                limiter=runtime.cpu,
-            )
-            for h, o in zip(hairs, outs, strict=True)
-        ]
-    timings["export"] = time.perf_counter() - t0
+    timings["reconstruct"] = sum(a.reconstruct_s for a in answers)
+    timings["export"] = sum(a.export_s for a in answers)
+    payloads = [a.payload for a in answers]  # files, or strand arrays for json
     timings["total"] = time.perf_counter() - t_start
     runtime.metrics.stages({k: v for k, v in timings.items() if k not in ("total", "model")})
     ms = timings_ms(timings)
@@ -252,9 +232,9 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
     }
     if req.format != "json":
         f = runtime.formats[req.format]
-        if len(files) == 1:
-            return file_response(files[0], f.media_type, f.filename, headers)
-        archive = pipeline.zip_frames(files, f.extension)
+        if len(payloads) == 1:
+            return file_response(payloads[0], f.media_type, f.filename, headers)
+        archive = pipeline.zip_frames(payloads, f.extension)
         return file_response(archive, "application/zip", "frames.zip", headers)
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
@@ -264,7 +244,7 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
                 "latent": latent_list(o.latent),
                 "strands": s,
             }
-            for w, o, s in zip(weights, outs, lists, strict=True)
+            for w, o, s in zip(weights, outs, payloads, strict=True)
         ],
     }
     return json_response(content, headers)

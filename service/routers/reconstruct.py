@@ -66,39 +66,21 @@ async def reconstruct(
     pipeline.check_strands(strands, settings)
     data = await pipeline.read_upload(image, "image", settings)
     mask_data = await pipeline.read_upload(mask, "mask", settings)
-    prepared = await pipeline.in_thread(
-        deadline, pipeline.prepare, data, mask_data, input, settings, debug, limiter=runtime.cpu
-    )
-    grid = await pipeline.in_thread(deadline, runtime.grids, strands, limiter=runtime.cpu)
+    prepared, grid = await pipeline.in_thread(
+        deadline, pipeline.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
+        limiter=runtime.cpu,
+    )  # fmt: skip
     t_queue = time.perf_counter()
     out = await runtime.batcher.submit(StrandJob(image=prepared.image, grid=grid), deadline)
     t_model = time.perf_counter() - t_queue
-    t0 = time.perf_counter()
-    hair = await pipeline.in_thread(
-        deadline, pipeline.finish, runtime, out, grid, refine, limiter=runtime.cpu
+    answer = await pipeline.in_thread(
+        deadline, pipeline.deliver, runtime, out, grid, refine, format, bust, limiter=runtime.cpu
     )
     timings = {**prepared.timings}
     timings["queue"] = max(t_model - sum(out.timings.values()), 0.0)
     timings |= out.timings
-    timings["reconstruct"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    if format != "json":
-        body = await pipeline.in_thread(
-            deadline,
-            pipeline.export,
-            runtime,
-            format,
-            hair,
-            out.latent,
-            grid,
-            bust,
-            limiter=runtime.cpu,
-        )
-    else:
-        strand_lists = await pipeline.in_thread(
-            deadline, pipeline.strands_json, hair, limiter=runtime.cpu
-        )
-    timings["export"] = time.perf_counter() - t0
+    timings["reconstruct"] = answer.reconstruct_s
+    timings["export"] = answer.export_s
     timings["total"] = time.perf_counter() - t_start
     runtime.metrics.stages({k: v for k, v in timings.items() if k != "total"})
     ms = timings_ms(timings)
@@ -111,11 +93,11 @@ async def reconstruct(
     if format != "json":
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
-        return file_response(body, f.media_type, f.filename, headers)
+        return file_response(answer.payload, f.media_type, f.filename, headers)
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
         "latent": latent_list(out.latent),
-        "strands": strand_lists,
+        "strands": answer.payload,
         "debug": pipeline.debug_json(prepared.debug),
     }
     return json_response(content, headers)

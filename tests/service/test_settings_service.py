@@ -63,3 +63,16 @@ def test_table_lists_every_setting():
     table = settings_table()
     for name in Settings.model_fields:
         assert f"`HAIRNET_{name.upper()}`" in table
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_blas_threads_applied_at_start(make_client, threads):
+    """The running service holds numpy's BLAS to HAIRNET_BLAS_THREADS (idle OpenBLAS
+    threads spin and slow the model otherwise)."""
+    from threadpoolctl import threadpool_info
+
+    with make_client(blas_threads=threads) as client:
+        assert client.get("/readyz").status_code == 200
+        # numpy's own OpenBLAS (the test process may hold others, loaded later by scipy)
+        blas = [lib for lib in threadpool_info() if "numpy" in lib["filepath"]]
+        assert blas and all(lib["num_threads"] == threads for lib in blas)
