@@ -24,7 +24,7 @@ from .reconstruct import refine
 from .reconstruct.density import GridCache
 from .reconstruct.refine import RefineParams
 from .schemas import DEFAULT_STRANDS
-from .settings import Settings
+from .settings import Settings, cpu_cores
 
 log = logging.getLogger("hairnet.service")
 
@@ -97,7 +97,7 @@ class Runtime:
             metrics=metrics,
             params=refine_params(settings),
             formats=dict(FORMATS),
-            cpu=anyio.CapacityLimiter(max(1, settings.intra_op_threads)),
+            cpu=anyio.CapacityLimiter(cpu_cores()),
         )
         info = model.info
         metrics.info.labels(info.name, info.version, info.precision).set(1)

@@ -22,7 +22,7 @@ DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
 _ORIGIN = re.compile(r"^https?://[A-Za-z0-9.\-\[\]:]+(:\d{1,5})?$")
 
 
-def _cores() -> int:
+def cpu_cores() -> int:
     """CPU cores this process may use (affinity-aware), at least 1."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -55,7 +55,7 @@ class Settings(BaseSettings):
         "fp32", description="Graphs to load: `fp32` (model_dir) or `int8` (model_dir/int8)."
     )
     intra_op_threads: int = Field(
-        default_factory=_cores,
+        default_factory=cpu_cores,
         ge=1,
         le=256,
         description="onnxruntime threads inside one graph run (default: the CPU cores).",

@@ -218,9 +218,11 @@ def refine_strands(
     col : (K, 10) float64 bust colliders (`hairnet.collide.colliders`); margin : metres
     smooth_weights : (2r + 1,) float64, r ≤ p − 1; blur_weights : (13,) float64
     refine : smooth and curl (else only absolute positions and push-out)
-    writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl
+    writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl, or
+        pass a (0, p) array to skip it (12 MB of writes at 30K strands nobody reads)
     """
     n, p = cells.shape[0], curvatures.shape[0]
+    keep_radius = radius_out.shape[0] > 0
     r = (smooth_weights.shape[0] - 1) // 2
     pos_tile = np.empty((3 * p, BLOCK), np.float32)
     curv_tile = np.empty((p, BLOCK), np.float32)
@@ -273,6 +275,8 @@ def refine_strands(
                         y[d, j] = x[d, r + j]
             push_rows(y, col, margin, 1, dtheta)  # the root stays; dtheta is free scratch
             for j in range(p):
-                radius_out[i, j] = radius[j] if curled else 0.0
                 for d in range(3):
                     out[i, j, d] = y[d, j]
+            if keep_radius:
+                for j in range(p):
+                    radius_out[i, j] = radius[j] if curled else 0.0

@@ -73,6 +73,7 @@ def refine_with_radius(
     phase_seed: np.ndarray | None = None,
     threads: int = 1,
     cells: np.ndarray | None = None,
+    keep_radius: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Network output → final strands, and the curl radius added at every point.
 
@@ -83,6 +84,7 @@ def refine_with_radius(
     phase_seed : (n,) int ≥ 0 per-strand curl phase seed (default: the strand index)
     threads : slices of at least 4,096 strands run side by side in up to this many threads
     cells : (n,) int, the column of each strand in the decoder layout
+    keep_radius : False: radius comes back empty, (0, p) (`reconstruct` needs none)
     returns : strands (n, p, 3) float32 metres, SPEC frame, no point but the root inside
         the bust; radius (n, p) float32 metres (0 where no curl was added)
     """
@@ -101,7 +103,7 @@ def refine_with_radius(
     seeds = np.arange(n) if phase_seed is None else np.asarray(phase_seed)
     seeds = np.ascontiguousarray(seeds, np.int64)
     out = np.empty((n, p, 3), np.float32)
-    radius = np.empty((n, p), np.float32)
+    radius = np.empty((n if keep_radius else 0, p), np.float32)
     smooth_w = gaussian_weights(params.smooth_sigma, p)
     blur_w = gaussian_weights(kernels.CURL_BLUR_SIGMA, 1 + 2 * kernels.CURL_BLUR_RADIUS)
     col = colliders(np.ascontiguousarray(bust.ellipsoids, np.float64))
@@ -140,8 +142,9 @@ def reconstruct(
 ) -> np.ndarray:
     """Network output → final strands (n, p, 3) float32 metres; see `refine_with_radius`."""
     return refine_with_radius(
-        offsets, curvatures, roots, bust, params, refine, phase_seed, threads, cells
-    )[0]
+        offsets, curvatures, roots, bust, params, refine, phase_seed, threads, cells,
+        keep_radius=False,
+    )[0]  # fmt: skip
 
 
 def warm_up() -> None:

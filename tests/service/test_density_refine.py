@@ -129,6 +129,9 @@ def test_curl_detail_adds_the_missing_curvature():
     straight, r0 = refine_with_radius(offsets, own, roots, FAR, params)  # nothing missing
     np.testing.assert_allclose(straight, _absolute(offsets, roots), atol=1e-6)
     assert r0.max() == 0
+    skipped, none = refine_with_radius(offsets, target, roots, FAR, params, keep_radius=False)
+    np.testing.assert_array_equal(skipped, curled)  # the same strands without the radius
+    assert none.shape == (0, offsets.shape[1])
 
 
 def test_curl_phases_differ_between_strands_and_follow_the_seed():

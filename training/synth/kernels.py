@@ -126,22 +126,6 @@ def clump(path, c, k, pull):
     return out.reshape(n, m, 3)
 
 
-@njit(cache=True)
-def zbuffer(idx, depth, values, size):
-    """Nearest-wins splatting: idx (m,) int64 pixel indices, depth (m,), values (m,).
-
-    returns : zbuf (size,) float64 (inf where empty), out (size,) float32
-    """
-    zbuf = np.full(size, np.inf)
-    out = np.zeros(size, np.float32)
-    for j in range(idx.shape[0]):
-        i = idx[j]
-        if depth[j] < zbuf[i]:
-            zbuf[i] = depth[j]
-            out[i] = values[j]
-    return zbuf, out
-
-
 @njit(cache=True, fastmath=True)
 def resample(strands, points):
     """Arc-length resampling, compiled (see hairnet.strands.resample).
