@@ -12,7 +12,6 @@ header. Targets on 2 cores (issue 5): p50 ≤ 150 ms at 1K strands, ≤ 500 ms a
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 
@@ -48,7 +47,7 @@ def main() -> None:
     p.add_argument("--strands", default="1024,9000,30000")
     p.add_argument("--refine", default="true")
     p.add_argument("--photo", action="store_true")
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    p.add_argument("--threads", type=int, default=1, help="onnxruntime threads a run")
     a = p.parse_args()
     folder = model_dir(a.model)
     env = {

@@ -151,8 +151,8 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3, help="rounds of (ceilings, clients)")
     p.add_argument("--clients", default="1,4,16", help="comma-separated client counts")
     p.add_argument("--max-batch", type=int, default=8)
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 2, help="onnxruntime")
-    p.add_argument("--workers", type=int, default=1, help="model workers")
+    p.add_argument("--threads", type=int, default=1, help="onnxruntime threads a run")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 2, help="model workers")
     a = p.parse_args()
     folder = model_dir(a.model)
     model_rate, pipe_rate = ceilings(

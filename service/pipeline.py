@@ -27,7 +27,7 @@ from .inference.work import StrandJob, StrandOutput
 from .reconstruct.density import StrandGrid
 from .reconstruct.refine import reconstruct
 from .runtime import Runtime
-from .settings import Settings
+from .settings import Settings, cpu_cores
 
 
 @dataclass
@@ -77,10 +77,11 @@ def _preprocess_settings(settings: Settings):
     """The preprocessing's settings derived from ours (built once per combination)."""
     from .preprocess import PreprocessSettings
 
-    key = (settings.max_body_bytes, settings.max_image_pixels, settings.intra_op_threads)
+    # a photo's preprocessing is one request's serial chain of small graphs: all cores
+    key = (settings.max_body_bytes, settings.max_image_pixels, cpu_cores())
     if key not in _PREPROCESS_SETTINGS:
         _PREPROCESS_SETTINGS[key] = PreprocessSettings(
-            limits=_intake_limits(settings), threads=settings.intra_op_threads
+            limits=_intake_limits(settings), threads=cpu_cores()
         )
     return _PREPROCESS_SETTINGS[key]
 

@@ -79,6 +79,7 @@ class Runtime:
             settings.precision,
             settings.intra_op_threads,
             settings.inter_op_threads,
+            wide_threads=cpu_cores(),
         )
         batcher = Batcher(
             partial(run_batch, model),

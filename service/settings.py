@@ -55,10 +55,11 @@ class Settings(BaseSettings):
         "fp32", description="Graphs to load: `fp32` (model_dir) or `int8` (model_dir/int8)."
     )
     intra_op_threads: int = Field(
-        default_factory=cpu_cores,
+        1,
         ge=1,
         le=256,
-        description="onnxruntime threads inside one graph run (default: the CPU cores).",
+        description="onnxruntime threads in one run of the HairNet graphs (strand decodes "
+        "over 8,192 cells use one per core; so does photo preprocessing).",
     )
     inter_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime inter-op threads.")
     blas_threads: int = Field(
@@ -70,7 +71,13 @@ class Settings(BaseSettings):
     warmup: bool = Field(True, description="Run one batch before turning ready.")
 
     # ---------------------------------------------------------------- batching
-    workers: int = Field(1, ge=1, le=64, description="Model worker threads (batches in flight).")
+    workers: int = Field(
+        default_factory=cpu_cores,
+        ge=1,
+        le=64,
+        description="Model worker threads, batches in flight (default: the CPU cores; one "
+        "thread each beats one worker with several threads on a busy server).",
+    )
     max_batch: int = Field(8, ge=1, le=256, description="Most requests in one model call.")
     max_wait_ms: float = Field(
         5.0, ge=0, le=1000, description="Longest a batch waits for more requests, ms."
@@ -180,7 +187,7 @@ def settings_table() -> str:
     rows = ["| variable | default | meaning |", "|---|---|---|"]
     for name, field in Settings.model_fields.items():
         if field.default_factory is not None:
-            default = "cores" if name == "intra_op_threads" else "(empty)"
+            default = "cores" if name == "workers" else "(empty)"
         else:
             default = field.default
             if isinstance(default, Path):

@@ -10,6 +10,13 @@ instead of on the first request.
 Thread settings follow ../shared/NOTES.md: `session.intra_op.allow_spinning = 0` halves
 the time of the chained sessions on 2 cores (spinning threads of one session steal the
 cores the next one needs).
+
+By default each graph run gets one thread and the service runs one model worker per core:
+on a busy server that does more work per core than onnxruntime's own threads, which wait
+on each other inside every small run (measured on 2 cores at 16 clients: 44.8 req/s for
+2 workers × 1 thread, 39.2 for 1 × 2). Large strand-decoder calls are where threads pay
+off (30K strands: 190 ms on one thread, 137 on two; two half-height slices run side by
+side took 166), so those go to a second strand-decoder session with `wide_threads`.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ GRAPHS = {
 }
 IMAGE_SHAPE = (3, 256, 256)
 POINTS = 100
+WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
 
 
 class ModelLoadError(RuntimeError):
@@ -90,12 +98,14 @@ class HairNetModel:
 
     bust : the body of the collision loss and the final push-out
     scalp : the 32×32 root table shipped with the model
+    wide : the strand decoder with more threads, for calls over WIDE_CELLS cells (or None)
     """
 
     info: ModelInfo
     bust: Bust
     scalp: Scalp
     sessions: dict[str, Any] = field(repr=False)
+    wide: Any = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -105,8 +115,13 @@ class HairNetModel:
         precision: str = "fp32",
         intra_op_threads: int = 1,
         inter_op_threads: int = 1,
+        wide_threads: int = 1,
     ) -> HairNetModel:
-        """Load and check a model folder; raises ModelLoadError naming the faulty file."""
+        """Load and check a model folder; raises ModelLoadError naming the faulty file.
+
+        wide_threads : threads of the strand decoder for large calls (no second session
+            when it is not more than intra_op_threads)
+        """
         import onnxruntime as ort
 
         root = Path(model_dir)
@@ -130,17 +145,21 @@ class HairNetModel:
         except Exception as e:  # zipfile/pickle/key errors all mean the same here
             raise ModelLoadError(f"model file {root / 'scalp.npz'} is not a scalp: {e}") from e
 
-        opts = _session_options(intra_op_threads, inter_op_threads)
+        def session(path: Path, threads: int):
+            try:
+                return ort.InferenceSession(
+                    str(path),
+                    sess_options=_session_options(threads, inter_op_threads),
+                    providers=["CPUExecutionProvider"],
+                )
+            except Exception as e:
+                raise ModelLoadError(f"model file {path} could not be loaded: {e}") from e
+
         sessions = {}
         for name, (inputs, outputs) in GRAPHS.items():
             path = graph_dir / name
             hashes[prefix + name] = _check_file(path, expected.get(prefix + name))
-            try:
-                sess = ort.InferenceSession(
-                    str(path), sess_options=opts, providers=["CPUExecutionProvider"]
-                )
-            except Exception as e:
-                raise ModelLoadError(f"model file {path} could not be loaded: {e}") from e
+            sess = session(path, intra_op_threads)
             got_in = tuple(i.name for i in sess.get_inputs())
             got_out = tuple(o.name for o in sess.get_outputs())
             if got_in != inputs or got_out != outputs:
@@ -166,7 +185,10 @@ class HairNetModel:
             hashes=hashes,
             directory=str(root),
         )
-        model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions)
+        wide = None
+        if wide_threads > intra_op_threads:
+            wide = session(graph_dir / "strand_decoder.onnx", wide_threads)
+        model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions, wide=wide)
         model._check_shapes(meta_path)
         return model
 
@@ -202,8 +224,11 @@ class HairNetModel:
 
     def strand_decode(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """features : (N, C, H, W) float32 → positions (N, 300, H, W) root-relative metres,
-        curvatures (N, 100, H, W) metres."""
-        p, c = self.sessions["strand_decoder"].run(None, {"features": features})
+        curvatures (N, 100, H, W) metres (over WIDE_CELLS cells on the `wide` session)."""
+        n, _, h, w = features.shape
+        large = self.wide is not None and n * h * w > WIDE_CELLS
+        session = self.wide if large else self.sessions["strand_decoder"]
+        p, c = session.run(None, {"features": features})
         return p, c
 
 

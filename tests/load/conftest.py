@@ -33,6 +33,5 @@ def base_env(model_dir, tmp_path) -> dict[str, str]:
     return {
         "HAIRNET_MODEL_DIR": str(model_dir),
         "HAIRNET_STATIC_DIR": str(tmp_path / "no-web"),
-        "HAIRNET_INTRA_OP_THREADS": "2",
         "MALLOC_ARENA_MAX": "2",  # as in the image: per-thread arenas look like growth
     }

@@ -24,6 +24,36 @@ def test_good_model_loads(dev_model_dir):
     assert m.scalp.mask.shape == (32, 32)
 
 
+def test_large_strand_decodes_run_on_the_wide_session(dev_model_dir):
+    """Calls over WIDE_CELLS cells go to the many-thread session, smaller ones stay on the
+    one-thread session, and both give the same numbers."""
+    import numpy as np
+
+    from service.inference.model import WIDE_CELLS
+
+    narrow = HairNetModel.load(dev_model_dir, intra_op_threads=1)
+    m = HairNetModel.load(dev_model_dir, intra_op_threads=1, wide_threads=2)
+    assert narrow.wide is None and m.wide is not None
+
+    calls = []
+
+    class Spy:
+        def run(self, names, feeds):
+            calls.append(feeds["features"].shape)
+            return wide.run(names, feeds)
+
+    wide, m.wide = m.wide, Spy()
+    rng = np.random.default_rng(0)
+    side = int(np.sqrt(WIDE_CELLS)) + 1  # just over the line
+    large = rng.standard_normal((1, m.info.feature_channels, side, side), np.float32)
+    small = large[:, :, :8, :8].copy()
+    for features in (small, large):
+        got, want = m.strand_decode(features), narrow.strand_decode(features)
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    assert calls == [large.shape]
+
+
 def test_missing_folder(tmp_path):
     with pytest.raises(ModelLoadError, match=f"model folder {tmp_path / 'nope'} does not exist"):
         HairNetModel.load(tmp_path / "nope")
