@@ -53,6 +53,7 @@ test: setup-dev web validator browser lint pytest
 
 lint:
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 pytest:
 	$(PY) -m pytest

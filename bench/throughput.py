@@ -188,9 +188,7 @@ def main() -> None:
                     rps, errors = load(url, n, a.seconds, a.strands, a.format)
                     if errors:
                         raise SystemExit(f"{errors} requests failed ({mode}, {n} clients)")
-                    rows.setdefault((mode, n), []).append(
-                        (rps, rps / model_rps, rps / pipe_rps)
-                    )
+                    rows.setdefault((mode, n), []).append((rps, rps / model_rps, rps / pipe_rps))
     med = statistics.median
     print(
         f"offline ceiling (median of {len(ceiling_rows)} windows): "

@@ -113,9 +113,10 @@ class Bust:
                 hit = n < scale - 1e-12  # a point just placed on this surface stays
                 if hit.any():
                     rows = todo[hit]
-                    flat[rows] = self.centres[k] + q[hit] * (
-                        scale[hit] / np.maximum(n[hit], 1e-12)
-                    )[:, None] * self.radii[k]
+                    flat[rows] = (
+                        self.centres[k]
+                        + q[hit] * (scale[hit] / np.maximum(n[hit], 1e-12))[:, None] * self.radii[k]
+                    )
                     moved |= hit
             todo = todo[moved]
         return p

@@ -64,8 +64,9 @@ def overlay(
     hair = hair_mask.astype(bool)
     out[hair] = (0.35 * out[hair] + 0.65 * colour_photo[hair]).astype(np.uint8)
     thick = max(1, round(max(rgb.shape[:2]) / 400))
-    contours, _ = cv2.findContours(body_photo.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(
+        body_photo.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
     cv2.drawContours(out, contours, -1, (255, 255, 0), thick, cv2.LINE_AA)
     for i in face.FACE_OVAL:
         x, y = landmarks_xy[i] - 0.5
@@ -130,7 +131,8 @@ def render_all(
         "mask": png(hair_mask.astype(np.uint8) * 255),
         "orientation": png(big),
         "orientation_bgr8": png(to_bgr8(image)),
-        "overlay": png(overlay(rgb, hair_mask, colour_photo, body_photo, landmarks_xy,
-                               pnp_indices)),
+        "overlay": png(
+            overlay(rgb, hair_mask, colour_photo, body_photo, landmarks_xy, pnp_indices)
+        ),
         "strands": png(strand_glyphs(crop_rgb, image)),
     }

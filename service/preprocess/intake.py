@@ -184,9 +184,7 @@ def check_bytes(data: bytes, limits: IntakeLimits) -> tuple[str, tuple[int, int]
         )
     fmt = sniff_format(data)
     if fmt not in SUPPORTED:
-        raise errors.UnsupportedFormat(
-            f"{fmt} images are not supported; send JPEG, PNG or WebP"
-        )
+        raise errors.UnsupportedFormat(f"{fmt} images are not supported; send JPEG, PNG or WebP")
     w, h = header_size(data, fmt)
     if w * h > limits.max_pixels:
         raise errors.TooManyPixels(

@@ -110,7 +110,7 @@ class FaceGeometry:
 
 def _project_grid(n: int, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """(N, N) float32: (pixel centre − origin) · direction for every pixel of an N×N grid."""
-    c = (np.arange(n, dtype=np.float32) + 0.5)
+    c = np.arange(n, dtype=np.float32) + 0.5
     gx = (c - np.float32(origin[0])) * np.float32(direction[0])
     gy = (c - np.float32(origin[1])) * np.float32(direction[1])
     return gy[:, None] + gx[None, :]

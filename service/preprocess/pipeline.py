@@ -196,8 +196,9 @@ def preprocess(
         m = IMAGE_SIZE
         small = cv2.resize(crop_rgb, (m, m), interpolation=cv2.INTER_AREA) if n != m else crop_rgb
         valid_m = cv2.resize(valid.astype(np.uint8), (m, m), interpolation=cv2.INTER_NEAREST) > 0
-        geometry = mask.FaceGeometry.from_points(face.apply_affine(head.crop, lm_xy *
-                                                                   full_from_work), m)
+        geometry = mask.FaceGeometry.from_points(
+            face.apply_affine(head.crop, lm_xy * full_from_work), m
+        )
         soft = mask.default_hair(small, valid_m, geometry, cache, s.default_mask).hair
         if n != m:
             soft = cv2.resize(soft, (n, n), interpolation=cv2.INTER_LINEAR)
@@ -207,7 +208,12 @@ def preprocess(
 
     grey = cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2GRAY)
     field_an = orientation_field.estimate_orientation(
-        grey, hair_an, s.bank, s.min_confidence, s.smooth_sigma, s.fill_sigma,
+        grey,
+        hair_an,
+        s.bank,
+        s.min_confidence,
+        s.smooth_sigma,
+        s.fill_sigma,
         s.boundary_px * n / IMAGE_SIZE,
     )
     hair_256 = cv2.resize(soft, (IMAGE_SIZE, IMAGE_SIZE), interpolation=cv2.INTER_AREA) > 0.5
@@ -229,8 +235,9 @@ def preprocess(
         hair_work = hair_photo
         if decoded.scale != 1.0:
             hair_work = face.warp(soft, face.invert_affine(to_analysis), (w, h)) > 0.5
-        spec_to_work = _compose(face.invert_affine(to_analysis),
-                                np.diag([n / IMAGE_SIZE, n / IMAGE_SIZE, 1.0])[:2])
+        spec_to_work = _compose(
+            face.invert_affine(to_analysis), np.diag([n / IMAGE_SIZE, n / IMAGE_SIZE, 1.0])[:2]
+        )
         pngs = debug.render_all(
             rgb, hair_work, image, bust_256, spec_to_work, lm_xy, pose.PNP_INDICES, crop_rgb
         )
@@ -258,9 +265,7 @@ def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a3 @ b3)[:2]
 
 
-def orientation_upload(
-    png_bytes: bytes, limits: intake.IntakeLimits | None = None
-) -> np.ndarray:
+def orientation_upload(png_bytes: bytes, limits: intake.IntakeLimits | None = None) -> np.ndarray:
     """An `input=orientation` upload → the (3, 256, 256) float32 network input.
 
     The PNG must be 256×256 with three colour channels stored as the official HairNet

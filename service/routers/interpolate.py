@@ -213,7 +213,14 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
     timings["model"] = time.perf_counter() - t0
     answers = [
         await pipeline.in_thread(
-            deadline, pipeline.deliver, runtime, out, grid, req.refine, req.format, req.bust,
+            deadline,
+            pipeline.deliver,
+            runtime,
+            out,
+            grid,
+            req.refine,
+            req.format,
+            req.bust,
             limiter=runtime.cpu,
         )  # fmt: skip
         for out in outs

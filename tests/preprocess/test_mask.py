@@ -106,8 +106,13 @@ def test_client_mask_of_the_wrong_size(astronaut_png, cache):
 
 # ---------------------------------------------------------------- face-parsing adapter
 def tiny_parsing_model(
-    path: Path, size: int = 64, classes: int = 19, hair: int = 17, output: str = "logits",
-    layout: str = "NCHW", downsample: bool = False,
+    path: Path,
+    size: int = 64,
+    classes: int = 19,
+    hair: int = 17,
+    output: str = "logits",
+    layout: str = "NCHW",
+    downsample: bool = False,
 ) -> Path:
     """A 1×1-convolution 'face parser' built with onnx.helper: the hair logit is
     8·(R − G) of the normalised input, every other logit 0 — red pixels are hair.
@@ -137,13 +142,19 @@ def tiny_parsing_model(
         if layout == "NHWC":
             nodes.append(helper.make_node("Transpose", [y], ["logits_nhwc"], perm=[0, 2, 3, 1]))
             y = "logits_nhwc"
-        dims = [1, classes, out_size, out_size] if layout == "NCHW" else [
-            1, out_size, out_size, classes]
+        dims = (
+            [1, classes, out_size, out_size]
+            if layout == "NCHW"
+            else [1, out_size, out_size, classes]
+        )
         nodes.append(helper.make_node("Identity", [y], ["scores"]))
         out = helper.make_tensor_value_info("scores", TensorProto.FLOAT, dims)
     graph = helper.make_graph(
-        nodes, "tiny_parser",
-        [helper.make_tensor_value_info("input", TensorProto.FLOAT, shape_in)], [out], inits,
+        nodes,
+        "tiny_parser",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, shape_in)],
+        [out],
+        inits,
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
@@ -210,5 +221,6 @@ def test_face_parsing_contract_errors(tmp_path, astronaut_png, cache):
     broken = tmp_path / "broken.onnx"
     broken.write_bytes(b"not an onnx file")
     with pytest.raises(errors.ModelUnavailable, match="does not load"):
-        preprocess(astronaut_png, settings=PreprocessSettings.with_face_parsing(broken),
-                   cache=cache)
+        preprocess(
+            astronaut_png, settings=PreprocessSettings.with_face_parsing(broken), cache=cache
+        )

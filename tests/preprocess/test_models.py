@@ -10,10 +10,14 @@ import numpy as np
 from service.preprocess import models
 
 IO = {
-    "face_detection_short_range.onnx": ([1, 128, 128, 3], {"regressors": [1, 896, 16],
-                                                            "scores": [1, 896, 1]}),
-    "face_landmark.onnx": ([1, 192, 192, 3], {"landmarks": [1, 1, 1, 1404],
-                                              "face_flag": [1, 1, 1, 1]}),
+    "face_detection_short_range.onnx": (
+        [1, 128, 128, 3],
+        {"regressors": [1, 896, 16], "scores": [1, 896, 1]},
+    ),
+    "face_landmark.onnx": (
+        [1, 192, 192, 3],
+        {"landmarks": [1, 1, 1, 1404], "face_flag": [1, 1, 1, 1]},
+    ),
     "selfie_segmentation.onnx": ([1, 256, 256, 3], {"mask": [1, 256, 256, 1]}),
 }
 

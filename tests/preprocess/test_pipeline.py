@@ -82,8 +82,7 @@ def test_exif_rotated_upload_gives_the_same_pose(astronaut, astronaut_result, ca
     exif = Image.Exif()
     exif[0x0112] = 6  # … and EXIF says: rotate 90° clockwise to display
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(stored)).save(buf, "JPEG", quality=95,
-                                                       exif=exif.tobytes())
+    Image.fromarray(np.ascontiguousarray(stored)).save(buf, "JPEG", quality=95, exif=exif.tobytes())
     result = preprocess(buf.getvalue(), cache=cache)
     a, b = astronaut_result.view.as_array(), result.view.as_array()
     assert np.abs(a - b).max() < 1.5
@@ -98,8 +97,7 @@ def test_hopper_end_to_end(hopper_jpeg, cache):
 
 
 def test_analysis_size_256_also_works(astronaut_png, astronaut_result, cache):
-    result = preprocess(astronaut_png, settings=PreprocessSettings(analysis_size=256),
-                        cache=cache)
+    result = preprocess(astronaut_png, settings=PreprocessSettings(analysis_size=256), cache=cache)
     same = (result.image[2] == astronaut_result.image[2]).mean()
     assert same > 0.98
     with pytest.raises(ValueError, match="analysis_size"):
@@ -149,8 +147,9 @@ def test_large_jpeg_is_decoded_reduced_but_masked_in_full(astronaut, astronaut_r
     result = preprocess(encode(big, "JPEG", quality=90), cache=cache)
     assert result.photo_size == (2560, 2560)
     assert result.hair_mask.shape == (2560, 2560)
-    small = cv2.resize(result.hair_mask.astype(np.uint8), (512, 512),
-                       interpolation=cv2.INTER_AREA) > 0
+    small = (
+        cv2.resize(result.hair_mask.astype(np.uint8), (512, 512), interpolation=cv2.INTER_AREA) > 0
+    )
     assert (small != astronaut_result.hair_mask).mean() < 0.01
     assert np.abs(result.view.as_array() - astronaut_result.view.as_array()).max() < 1.5
     assert result.pose.crop_scale == pytest.approx(astronaut_result.pose.crop_scale / 5, rel=0.02)
@@ -170,6 +169,7 @@ def test_no_torch_or_tensorflow_at_run_time():
         "heavy = [m for m in ('torch', 'tensorflow', 'skimage', 'mediapipe') if m in sys.modules]\n"
         "print('HEAVY', heavy)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
     assert "HEAVY []" in out.stdout, out.stdout + out.stderr

@@ -115,8 +115,15 @@ def test_binary_single_frame_and_zip_sequence(client, styles):
 def test_glb_with_bust(client, styles):
     import pygltflib
 
-    r = client.post("/interpolate", json={"latents": [s["latent"] for s in styles],
-                                          "strands": 30, "format": "glb", "bust": True})
+    r = client.post(
+        "/interpolate",
+        json={
+            "latents": [s["latent"] for s in styles],
+            "strands": 30,
+            "format": "glb",
+            "bust": True,
+        },
+    )
     assert r.status_code == 200 and r.headers["content-type"] == "model/gltf-binary"
     assert len(pygltflib.GLTF2.load_from_bytes(r.content).meshes) == 2
 

@@ -95,14 +95,22 @@ def _post_image(url: str, path: Path, fields: dict[str, str]) -> tuple[int, byte
     boundary = uuid.uuid4().hex
     parts = []
     for k, v in fields.items():
-        parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'
-                     .encode())
-    parts.append(f'--{boundary}\r\nContent-Disposition: form-data; name="image"; '
-                 f'filename="{path.name}"\r\nContent-Type: application/octet-stream\r\n\r\n'
-                 .encode() + path.read_bytes() + b"\r\n")
+        parts.append(
+            f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'.encode()
+        )
+    parts.append(
+        f'--{boundary}\r\nContent-Disposition: form-data; name="image"; '
+        f'filename="{path.name}"\r\nContent-Type: application/octet-stream\r\n\r\n'.encode()
+        + path.read_bytes()
+        + b"\r\n"
+    )
     parts.append(f"--{boundary}--\r\n".encode())
-    req = urllib.request.Request(url, data=b"".join(parts), method="POST", headers={
-        "Content-Type": f"multipart/form-data; boundary={boundary}"})
+    req = urllib.request.Request(
+        url,
+        data=b"".join(parts),
+        method="POST",
+        headers={"Content-Type": f"multipart/form-data; boundary={boundary}"},
+    )
     try:
         with urllib.request.urlopen(req, timeout=120) as r:
             return r.status, r.read()
@@ -138,8 +146,12 @@ def service(tmp_path_factory):
     """The real service (uvicorn) serving a fresh build of the page; yields its base URL."""
     tmp = tmp_path_factory.mktemp("web")
     dist = tmp / "dist"
-    build = subprocess.run(["node", str(WEB / "build.mjs"), "--out", str(dist)],
-                           capture_output=True, text=True, timeout=120)
+    build = subprocess.run(
+        ["node", str(WEB / "build.mjs"), "--out", str(dist)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert build.returncode == 0, build.stderr
     assert (dist / "index.html").exists() and (dist / "vendor/three/build/three.module.js").exists()
 
@@ -152,25 +164,41 @@ def service(tmp_path_factory):
     env.pop("HAIRNET_API_KEYS", None)
     log = (tmp / "service.log").open("wb")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "service.app:app", "--host", "127.0.0.1",
-         "--port", str(port), "--no-access-log"],
-        cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+        [
+            sys.executable,
+            "-m",
+            "uvicorn",
+            "service.app:app",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--no-access-log",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
     )
     base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 180
         while True:
             if proc.poll() is not None:
-                pytest.fail(f"the service exited ({proc.returncode}):\n"
-                            + (tmp / "service.log").read_text()[-3000:])
+                pytest.fail(
+                    f"the service exited ({proc.returncode}):\n"
+                    + (tmp / "service.log").read_text()[-3000:]
+                )
             try:
                 if _get(base + "/readyz", 2.0)[0] == 200:
                     break
             except OSError:
                 pass
             if time.monotonic() > deadline:
-                pytest.fail("the service was not ready within 180 s:\n"
-                            + (tmp / "service.log").read_text()[-3000:])
+                pytest.fail(
+                    "the service was not ready within 180 s:\n"
+                    + (tmp / "service.log").read_text()[-3000:]
+                )
             time.sleep(0.5)
         yield base, tmp
     finally:
@@ -231,8 +259,13 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     }
     (tmp / "drive.json").write_text(json.dumps(cfg))
     driver = Path(__file__).with_name("drive.mjs")
-    run = subprocess.run(["node", str(driver), str(tmp / "drive.json")],
-                         cwd=ROOT, capture_output=True, text=True, timeout=900)
+    run = subprocess.run(
+        ["node", str(driver), str(tmp / "drive.json")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     result_file = out / "result.json"
     result = json.loads(result_file.read_text()) if result_file.exists() else {}
     failure = result.get("failure") or run.stderr[-2000:]
@@ -245,8 +278,10 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     assert result["webgl"] is True
     assert result["errors"] == [], f"JavaScript errors: {result['errors']}"
     # the browser logs every non-2xx answer; the three error steps cause exactly these
-    expected = tuple(f"error: Failed to load resource: the server responded with a status of {c}"
-                     for c in (422, 413, 503))
+    expected = tuple(
+        f"error: Failed to load resource: the server responded with a status of {c}"
+        for c in (422, 413, 503)
+    )
     logged = [m for m in result["console"] if m.startswith("error:") and not m.startswith(expected)]
     assert not logged, logged
 
@@ -263,8 +298,10 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     assert "orientation" in result["debug_tabs"]
 
     # the canvas shows hair: different from the empty scene, and from the bust alone
-    f = {name: out / f"{name}.png" for name in
-         ("empty", "hair", "bust-only", "blend-0", "blend-1", "blend-half")}
+    f = {
+        name: out / f"{name}.png"
+        for name in ("empty", "hair", "bust-only", "blend-0", "blend-1", "blend-half")
+    }
     assert changed(f["empty"], f["hair"]) > 0.05, "the 3D view looks like the empty scene"
     assert changed(f["bust-only"], f["hair"]) > 0.01, "no hair pixels over the bust"
 

@@ -108,7 +108,10 @@ def replace_transpose_conv_bias(model):
             kernel_shape=[2, 2],
         )
         back = helper.make_node(
-            "Transpose", [deconv.output[0]], [node.output[0]], name=node.name + "_to_nhwc",
+            "Transpose",
+            [deconv.output[0]],
+            [node.output[0]],
+            name=node.name + "_to_nhwc",
             perm=[0, 2, 3, 1],
         )
         graph.node.remove(node)
@@ -233,8 +236,9 @@ def convert_one(name: str, modules: Path, out_dir: Path, check_image: Path | Non
     worst = 0.0
     for x in check_image_input(check_image, shape, low):
         ref = tflite_outputs(src, x)
-        got = dict(zip(out_names.values(), sess.run(list(out_names.values()), {"image": x}),
-                       strict=True))
+        got = dict(
+            zip(out_names.values(), sess.run(list(out_names.values()), {"image": x}), strict=True)
+        )
         for old, new in out_names.items():
             diff = float(np.abs(ref[old].reshape(got[new].shape) - got[new]).max())
             worst = max(worst, diff)
@@ -257,9 +261,13 @@ def convert_one(name: str, modules: Path, out_dir: Path, check_image: Path | Non
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=OUT_DIR)
-    ap.add_argument("--check-image", type=Path, default=REPO / "tests/data/grace_hopper.jpg",
-                    help="a real photo (JPEG/PNG, or an (H, W, 3) uint8 RGB .npy) added to "
-                         "the parity check's random inputs")
+    ap.add_argument(
+        "--check-image",
+        type=Path,
+        default=REPO / "tests/data/grace_hopper.jpg",
+        help="a real photo (JPEG/PNG, or an (H, W, 3) uint8 RGB .npy) added to "
+        "the parity check's random inputs",
+    )
     args = ap.parse_args(argv)
     modules = mediapipe_modules()
     args.out.mkdir(parents=True, exist_ok=True)

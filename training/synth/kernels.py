@@ -28,9 +28,7 @@ def push_out(points, ell, margin, iterations):
     for i in range(points.shape[0]):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not outside(x, y, z, col, margin):
-            points[i, 0], points[i, 1], points[i, 2] = push_inside(
-                x, y, z, col, margin, iterations
-            )
+            points[i, 0], points[i, 1], points[i, 2] = push_inside(x, y, z, col, margin, iterations)
 
 
 @njit(cache=True, fastmath=True)
