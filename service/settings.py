@@ -80,7 +80,11 @@ class Settings(BaseSettings):
     )
     max_batch: int = Field(8, ge=1, le=256, description="Most requests in one model call.")
     max_wait_ms: float = Field(
-        5.0, ge=0, le=1000, description="Longest a batch waits for more requests, ms."
+        5.0,
+        ge=0,
+        le=1000,
+        description="Longest a batch waits for more requests, ms (only while every other "
+        "model worker is busy).",
     )
     queue_size: int = Field(
         64, ge=1, le=100_000, description="Requests waiting for the model; beyond: 503."

@@ -77,6 +77,27 @@ def test_max_wait_bounds_the_latency_of_a_lone_job():
     assert rec.batches == [[1]]
 
 
+def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
+    """With a second worker free, waiting for company gains nothing; once both are busy,
+    jobs gather into batches again."""
+    rec = Recorder(delay=0.05)
+
+    async def main():
+        b = Batcher(rec, max_batch=8, max_wait=0.5, queue_size=50, workers=2)
+        await b.start()
+        t0 = time.perf_counter()
+        await b.submit(1, later())
+        lone = time.perf_counter() - t0
+        results = await asyncio.gather(*(b.submit(i, later()) for i in range(20)))
+        await b.close()
+        return lone, results
+
+    lone, results = run(main())
+    assert lone < 0.3  # not the 0.5 s max_wait
+    assert results == [i * 10 for i in range(20)]
+    assert len(rec.batches) < 1 + 20  # the burst was batched, not run as 20 singles
+
+
 def test_no_batching_runs_singles():
     rec = Recorder()
 
@@ -168,11 +189,12 @@ def test_submit_raises_deadline_and_cancels_its_job():
     assert rec.batches == [[0]]
 
 
-def test_close_drains_accepted_jobs_and_refuses_new_ones():
+@pytest.mark.parametrize("workers, max_wait", [(1, 0.0), (2, 0.0), (2, 0.03), (3, 0.03)])
+def test_close_drains_accepted_jobs_and_refuses_new_ones(workers, max_wait):
     rec = Recorder(delay=0.05)
 
     async def main():
-        b = Batcher(rec, max_batch=2, max_wait=0.0, queue_size=10)
+        b = Batcher(rec, max_batch=2, max_wait=max_wait, queue_size=10, workers=workers)
         await b.start()
         jobs = [asyncio.ensure_future(b.submit(i, later())) for i in range(5)]
         await asyncio.sleep(0)
