@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from functools import partial
@@ -18,7 +17,7 @@ import anyio
 import numpy as np
 
 from .inference.batching import Batcher
-from .inference.model import IMAGE_SHAPE, WIDE_CELLS, HairNetModel
+from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
 from .metrics import Metrics
 from .reconstruct import refine
@@ -110,8 +109,8 @@ class Runtime:
         return rt
 
     async def warm_up(self) -> None:
-        """One batch through every graph at the default density, one large strand decode
-        through the wide session, and the reconstruction kernel (first runs are slow)."""
+        """One batch through the batcher at the default density, a run through every other
+        session, and the reconstruction kernel (first runs are slow)."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
         image = np.zeros(IMAGE_SHAPE, np.float32)
@@ -119,10 +118,7 @@ class Runtime:
         deadline = time.monotonic() + max(self.settings.request_timeout_s, 60.0)
         jobs = [StrandJob(image=image, grid=grid)] * min(2, self.settings.max_batch)
         await self.batcher.submit_many(jobs, deadline)
-        if self.model.wide is not None:  # its first run sizes its memory arena
-            side = math.isqrt(WIDE_CELLS) + 1
-            features = np.zeros((1, self.model.info.feature_channels, side, side), np.float32)
-            await asyncio.to_thread(self.model.strand_decode, features)
+        await asyncio.to_thread(self.model.warm_up)  # the sessions the batch did not use
         await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 

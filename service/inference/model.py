@@ -16,12 +16,18 @@ on a busy server that does more work per core than onnxruntime's own threads, wh
 on each other inside every small run (measured on 2 cores at 16 clients: 44.8 req/s for
 2 workers × 1 thread, 39.2 for 1 × 2). Large strand-decoder calls are where threads pay
 off (30K strands: 190 ms on one thread, 137 on two; two half-height slices run side by
-side took 166), so those go to a second strand-decoder session with `wide_threads`.
+side took 166), and so does a batch that runs alone, with the other cores idle. Both go to
+a second set of sessions with `wide_threads` each (`HairNetModel.alone` tells a batch
+whether another one is running).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -98,14 +104,18 @@ class HairNetModel:
 
     bust : the body of the collision loss and the final push-out
     scalp : the 32×32 root table shipped with the model
-    wide : the strand decoder with more threads, for calls over WIDE_CELLS cells (or None)
+    sessions : graph name → onnxruntime session with `intra_op_threads`
+    wide : the same graphs with `wide_threads` (None when not more), for batches that run
+        alone and for strand decodes over WIDE_CELLS cells
     """
 
     info: ModelInfo
     bust: Bust
     scalp: Scalp
     sessions: dict[str, Any] = field(repr=False)
-    wide: Any = field(default=None, repr=False)
+    wide: dict[str, Any] | None = field(default=None, repr=False)
+    _running: int = field(default=0, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -119,8 +129,8 @@ class HairNetModel:
     ) -> HairNetModel:
         """Load and check a model folder; raises ModelLoadError naming the faulty file.
 
-        wide_threads : threads of the strand decoder for large calls (no second session
-            when it is not more than intra_op_threads)
+        wide_threads : threads of the `wide` sessions (none are made when it is not more
+            than intra_op_threads)
         """
         import onnxruntime as ort
 
@@ -187,7 +197,10 @@ class HairNetModel:
         )
         wide = None
         if wide_threads > intra_op_threads:
-            wide = session(graph_dir / "strand_decoder.onnx", wide_threads)
+            wide = {
+                name.removesuffix(".onnx"): session(graph_dir / name, wide_threads)
+                for name in GRAPHS
+            }
         model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions, wide=wide)
         model._check_shapes(meta_path)
         return model
@@ -213,21 +226,47 @@ class HairNetModel:
                     f"expected {want[key]} (see {meta_path.name})"
                 )
 
+    def warm_up(self) -> None:
+        """One small run through every session (a session's first run is slow), and one
+        strand decode over WIDE_CELLS cells (it sizes the wide session's memory arena)."""
+        side = math.isqrt(WIDE_CELLS) + 1
+        for wide in (False, True) if self.wide else (False,):
+            f = self.decode(self.encode(np.zeros((1, *IMAGE_SHAPE), np.float32), wide), wide)
+            self.strand_decode(f, wide)
+        self.strand_decode(np.zeros((1, self.info.feature_channels, side, side), np.float32))
+
+    @contextmanager
+    def alone(self) -> Iterator[bool]:
+        """`with model.alone() as wide:` around one batch; wide is True when no other batch
+        is running, so that this one may take every core (the `wide` sessions)."""
+        with self._lock:
+            self._running += 1
+            first = self._running == 1
+        try:
+            yield first and self.wide is not None
+        finally:
+            with self._lock:
+                self._running -= 1
+
     # ------------------------------------------------------------------ graphs
-    def encode(self, images: np.ndarray) -> np.ndarray:
+    def _session(self, graph: str, wide: bool):
+        return self.wide[graph] if wide and self.wide else self.sessions[graph]
+
+    def encode(self, images: np.ndarray, wide: bool = False) -> np.ndarray:
         """images : (N, 3, 256, 256) float32 in [0, 1] → z : (N, 512) float32 in [-1, 1]."""
-        return self.sessions["encoder"].run(None, {"image": images})[0]
+        return self._session("encoder", wide).run(None, {"image": images})[0]
 
-    def decode(self, z: np.ndarray) -> np.ndarray:
+    def decode(self, z: np.ndarray, wide: bool = False) -> np.ndarray:
         """z : (N, 512) float32 → features : (N, C, 32, 32) float32."""
-        return self.sessions["decoder"].run(None, {"z": z})[0]
+        return self._session("decoder", wide).run(None, {"z": z})[0]
 
-    def strand_decode(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def strand_decode(
+        self, features: np.ndarray, wide: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """features : (N, C, H, W) float32 → positions (N, 300, H, W) root-relative metres,
-        curvatures (N, 100, H, W) metres (over WIDE_CELLS cells on the `wide` session)."""
+        curvatures (N, 100, H, W) metres (over WIDE_CELLS cells always on `wide`)."""
         n, _, h, w = features.shape
-        large = self.wide is not None and n * h * w > WIDE_CELLS
-        session = self.wide if large else self.sessions["strand_decoder"]
+        session = self._session("strand_decoder", wide or n * h * w > WIDE_CELLS)
         p, c = session.run(None, {"features": features})
         return p, c
 

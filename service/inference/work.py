@@ -62,7 +62,15 @@ class StrandOutput:
 
 
 def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
-    """Run a batch of jobs through the graphs they need; results in the jobs' order."""
+    """Run a batch of jobs through the graphs they need; results in the jobs' order.
+
+    A batch that runs while no other does uses the model's `wide` sessions (every core).
+    """
+    with model.alone() as wide:
+        return _run(model, jobs, wide)
+
+
+def _run(model: HairNetModel, jobs: list[StrandJob], wide: bool) -> list[StrandOutput]:
     timings: dict[str, float] = defaultdict(float)
     d = model.info.latent_dim
     z = np.empty((len(jobs), d), np.float32)
@@ -74,14 +82,14 @@ def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
             z[i] = j.latent
     if with_image:
         t0 = time.perf_counter()
-        z[with_image] = model.encode(np.stack([jobs[i].image for i in with_image]))
+        z[with_image] = model.encode(np.stack([jobs[i].image for i in with_image]), wide)
         timings["encoder"] += time.perf_counter() - t0
 
     outputs = [StrandOutput(latent=z[i].copy(), batch_size=len(jobs)) for i in range(len(jobs))]
     to_decode = [i for i, j in enumerate(jobs) if j.grid is not None]
     if to_decode:
         t0 = time.perf_counter()
-        features = model.decode(z[to_decode])  # (M, C, 32, 32)
+        features = model.decode(z[to_decode], wide)  # (M, C, 32, 32)
         timings["decoder"] += time.perf_counter() - t0
         row = {i: k for k, i in enumerate(to_decode)}
         groups: dict[tuple[int, int], list[int]] = defaultdict(list)
@@ -96,7 +104,7 @@ def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
                 up = upsample(features[[row[i] for i in chunk]], h, w)  # (G, C, h, w)
                 up = np.ascontiguousarray(up, np.float32)
                 t1 = time.perf_counter()
-                positions, curvatures = model.strand_decode(up)
+                positions, curvatures = model.strand_decode(up, wide)
                 t2 = time.perf_counter()
                 timings["upsample"] += t1 - t0
                 timings["strand_decoder"] += t2 - t1

@@ -42,7 +42,7 @@ def test_large_strand_decodes_run_on_the_wide_session(dev_model_dir):
             calls.append(feeds["features"].shape)
             return wide.run(names, feeds)
 
-    wide, m.wide = m.wide, Spy()
+    wide, m.wide["strand_decoder"] = m.wide["strand_decoder"], Spy()
     rng = np.random.default_rng(0)
     side = int(np.sqrt(WIDE_CELLS)) + 1  # just over the line
     large = rng.standard_normal((1, m.info.feature_channels, side, side), np.float32)
@@ -52,6 +52,44 @@ def test_large_strand_decodes_run_on_the_wide_session(dev_model_dir):
         for a, b in zip(got, want, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
     assert calls == [large.shape]
+
+
+def test_a_batch_alone_runs_on_the_wide_sessions(dev_model_dir):
+    """`alone` is True for the only batch running, False beside another; run_batch then
+    picks the wide or the one-thread sessions."""
+    import numpy as np
+
+    from service.inference.work import StrandJob, run_batch
+    from service.reconstruct.density import GridCache
+
+    m = HairNetModel.load(dev_model_dir, intra_op_threads=1, wide_threads=2)
+    with m.alone() as first:
+        with m.alone() as second:
+            assert first and not second
+    with m.alone() as again:
+        assert again
+    with HairNetModel.load(dev_model_dir).alone() as without_wide:
+        assert not without_wide
+
+    used = []
+
+    class Spy:
+        def __init__(self, name, session):
+            self.name, self.session = name, session
+
+        def run(self, names, feeds):
+            used.append(self.name)
+            return self.session.run(names, feeds)
+
+    m.wide = {k: Spy(f"wide {k}", v) for k, v in m.wide.items()}
+    m.sessions = {k: Spy(k, v) for k, v in m.sessions.items()}
+    job = StrandJob(image=np.zeros((3, 256, 256), np.float32), grid=GridCache(m.bust, m.scalp)(100))
+    run_batch(m, [job])
+    assert used == ["wide encoder", "wide decoder", "wide strand_decoder"]
+    used.clear()
+    with m.alone():  # another batch is running
+        run_batch(m, [job])
+    assert used == ["encoder", "decoder", "strand_decoder"]
 
 
 def test_missing_folder(tmp_path):
