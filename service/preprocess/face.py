@@ -121,21 +121,13 @@ def warp(
         x0, y0 = np.floor(corners.min(0)).astype(int) - 2
         x1, y1 = np.ceil(corners.max(0)).astype(int) + 2
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-        if x1 - x0 < 2 or y1 - y0 < 2:  # the target sees nothing of the image
-            return cv2.warpAffine(
-                image,
-                to_cv_affine(m),
-                size,
-                flags=interpolation,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=border_value,
-            )
-        f = 1.5 * scale
-        sw, sh = max(1, round((x1 - x0) * f)), max(1, round((y1 - y0) * f))
-        image = cv2.resize(image[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
-        fx, fy = sw / (x1 - x0), sh / (y1 - y0)
-        # target = m(p) with p = q / (fx, fy) + (x0, y0) for q in the reduced image
-        m = np.hstack([m[:, :2] / [fx, fy], (m[:, :2] @ [x0, y0] + m[:, 2])[:, None]])
+        if x1 - x0 >= 2 and y1 - y0 >= 2:  # else the target sees nothing of the image
+            f = 1.5 * scale
+            sw, sh = max(1, round((x1 - x0) * f)), max(1, round((y1 - y0) * f))
+            image = cv2.resize(image[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
+            fx, fy = sw / (x1 - x0), sh / (y1 - y0)
+            # target = m(p) with p = q / (fx, fy) + (x0, y0) for q in the reduced image
+            m = np.hstack([m[:, :2] / [fx, fy], (m[:, :2] @ [x0, y0] + m[:, 2])[:, None]])
     return cv2.warpAffine(
         image,
         to_cv_affine(m),
