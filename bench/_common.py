@@ -10,6 +10,7 @@ import sys
 import tempfile
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
@@ -56,9 +57,38 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@dataclass(frozen=True)
+class Server:
+    """A running `python -m service`: its base URL and process id."""
+
+    url: str
+    pid: int
+
+    def cpu_seconds(self) -> tuple[float, float]:
+        """(event-loop thread, all other threads) CPU seconds so far, from /proc (Linux).
+
+        The process total counts threads that have ended too; the rest is total − main.
+        """
+
+        def seconds(stat: str) -> float:
+            with open(stat) as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # u + s
+
+        total = seconds(f"/proc/{self.pid}/stat")
+        main = seconds(f"/proc/{self.pid}/task/{self.pid}/stat")
+        return main, total - main
+
+    def peak_rss_mb(self) -> float:
+        """Peak resident memory of the process so far (VmHWM), MB."""
+        with open(f"/proc/{self.pid}/status") as f:
+            line = next(x for x in f if x.startswith("VmHWM"))
+        return int(line.split()[1]) / 1024
+
+
 @contextmanager
 def service(env: dict[str, str], log: Path | None = None):
-    """`python -m service` on 127.0.0.1:PORT with extra HAIRNET_* settings; yields the URL."""
+    """`python -m service` on 127.0.0.1:PORT with extra HAIRNET_* settings; yields a Server."""
     port = free_port()
     full = {**os.environ, "HAIRNET_HOST": "127.0.0.1", "HAIRNET_PORT": str(port), **env}
     out = open(log or os.devnull, "wb")  # noqa: SIM115
@@ -79,7 +109,7 @@ def service(env: dict[str, str], log: Path | None = None):
             if time.monotonic() > t_end:
                 raise TimeoutError("service not ready after 120 s")
             time.sleep(0.1)
-        yield url
+        yield Server(url, proc.pid)
     finally:
         proc.send_signal(signal.SIGTERM)
         try:

@@ -6,7 +6,8 @@ Starts `python -m service` on 127.0.0.1, sends one request at a time (an orienta
 image, so the figures are the network and reconstruction, not the photo preprocessing;
 `--photo` uses skimage's astronaut portrait instead) and prints p50 / p95 of the whole
 request, measured by the client, and the median of each stage from the Server-Timing
-header. Targets on 2 cores (issue 5): p50 ≤ 150 ms at 1K strands, ≤ 500 ms at 30K.
+header, and the service's peak resident memory so far. Targets on 2 cores (issue 5): p50
+≤ 150 ms at 1K strands, ≤ 500 ms at 30K.
 """
 
 from __future__ import annotations
@@ -65,8 +66,13 @@ def main() -> None:
         f"{'photo' if a.photo else 'orientation input'}, {a.n} requests each, "
         f"{a.threads} threads"
     )
-    print(f"{'strands':>8} {'p50 ms':>8} {'p95 ms':>8}  " + " ".join(f"{s:>8.8}" for s in STAGES))
-    with service(env) as url, httpx.Client(timeout=120) as client:
+    print(
+        f"{'strands':>8} {'p50 ms':>8} {'p95 ms':>8}  "
+        + " ".join(f"{s:>8.8}" for s in STAGES)
+        + f" {'peak RSS':>9}"
+    )
+    with service(env) as server, httpx.Client(timeout=120) as client:
+        url = server.url
         for count in map(int, a.strands.split(",")):
             fields = {**data, "strands": str(count), "format": a.format, "refine": a.refine}
             client.post(url + "/reconstruct", files={"image": image}, data=fields)  # warm
@@ -82,6 +88,7 @@ def main() -> None:
             print(
                 f"{count:>8} {pct(total, 50):>8.1f} {pct(total, 95):>8.1f}  "
                 + " ".join(f"{statistics.median(stages[s]):>8.1f}" for s in STAGES)
+                + f" {server.peak_rss_mb():>6.0f} MB"
             )
 
 

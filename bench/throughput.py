@@ -16,6 +16,9 @@ This machine's speed drifts by up to 2× within a minute (shared host), so one c
 measured at the start says little about a load run a minute later. Every round therefore
 measures both ceilings and then each client count, in windows of `--seconds`, and a ratio
 is taken within its round; the table gives the median over the rounds, and the spread.
+It also gives where the CPU went, per request: the service's event-loop thread (HTTP,
+FastAPI), its other threads (model workers, per-request reconstruction and export), and
+this process (the load clients), from /proc and `time.process_time`.
 """
 
 from __future__ import annotations
@@ -103,8 +106,8 @@ def multipart(fields: dict[str, str], name: str, filename: str, data: bytes) -> 
     return b"".join(parts), f"multipart/form-data; boundary={boundary}"
 
 
-def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tuple[float, int]:
-    """(requests per second, errors) of `clients` closed-loop clients for `seconds`.
+def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tuple[float, int, int]:
+    """(requests per second, errors, answers) of `clients` closed-loop clients for `seconds`.
 
     The clients share the machine's cores with the service, so each sends one request
     encoded in advance over a keep-alive http.client connection and reads the answer
@@ -135,7 +138,7 @@ def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tupl
     with ThreadPoolExecutor(clients) as pool:
         for f in [pool.submit(loop) for _ in range(clients)]:
             f.result()
-    return done[0] / (time.monotonic() - t0), errors[0]
+    return done[0] / (time.monotonic() - t0), errors[0], done[0] + errors[0]
 
 
 def main() -> None:
@@ -168,7 +171,7 @@ def main() -> None:
         "on": {"HAIRNET_MAX_BATCH": str(a.max_batch), "HAIRNET_MAX_WAIT_MS": "5"},
         "off": {"HAIRNET_MAX_BATCH": "1", "HAIRNET_MAX_WAIT_MS": "0"},
     }
-    rows: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
+    rows: dict[tuple[str, int], list[tuple[float, ...]]] = {}
     ceiling_rows: list[tuple[float, float]] = []
     for mode, extra in modes.items():
         env = {
@@ -179,16 +182,28 @@ def main() -> None:
             "HAIRNET_QUEUE_SIZE": "256",
             **extra,
         }
-        with service(env) as url:
-            load(url, 2, 1.0, a.strands, a.format)  # warm
+        with service(env) as server:
+            load(server.url, 2, 1.0, a.strands, a.format)  # warm
             for _ in range(a.rounds):
                 model_rps, pipe_rps = model_rate(a.seconds), pipe_rate(a.seconds)
                 ceiling_rows.append((model_rps, pipe_rps))
                 for n in clients:
-                    rps, errors = load(url, n, a.seconds, a.strands, a.format)
+                    cpu0, own0 = server.cpu_seconds(), time.process_time()
+                    rps, errors, answers = load(server.url, n, a.seconds, a.strands, a.format)
+                    cpu1, own1 = server.cpu_seconds(), time.process_time()
                     if errors:
                         raise SystemExit(f"{errors} requests failed ({mode}, {n} clients)")
-                    rows.setdefault((mode, n), []).append((rps, rps / model_rps, rps / pipe_rps))
+                    per = 1000.0 / max(answers, 1)  # seconds → ms per request
+                    rows.setdefault((mode, n), []).append(
+                        (
+                            rps,
+                            rps / model_rps,
+                            rps / pipe_rps,
+                            (cpu1[0] - cpu0[0]) * per,
+                            (cpu1[1] - cpu0[1]) * per,
+                            (own1 - own0) * per,
+                        )
+                    )
     med = statistics.median
     print(
         f"offline ceiling (median of {len(ceiling_rows)} windows): "
@@ -196,13 +211,18 @@ def main() -> None:
         f"({min(r[0] for r in ceiling_rows):.1f}–{max(r[0] for r in ceiling_rows):.1f}), "
         f"pipeline (+ reconstruct + export) {med(r[1] for r in ceiling_rows):.1f} req/s"
     )
-    print(f"{'batching':>9} {'clients':>8} {'req/s':>8} {'vs model':>16} {'vs pipeline':>12}")
+    print(
+        f"{'batching':>9} {'clients':>8} {'req/s':>8} {'vs model':>16} {'vs pipeline':>12}"
+        f"   CPU ms a request: {'loop':>5} {'others':>6} {'clients':>7}"
+    )
     for (mode, n), runs in rows.items():
         ratios = [r[1] for r in runs]
         print(
             f"{mode:>9} {n:>8} {med(r[0] for r in runs):>8.1f} "
             f"{med(ratios):>7.0%} ({min(ratios):.0%}–{max(ratios):.0%}) "
             f"{med(r[2] for r in runs):>11.0%}"
+            f"   {'':17} {med(r[3] for r in runs):>5.1f} {med(r[4] for r in runs):>6.1f} "
+            f"{med(r[5] for r in runs):>7.1f}"
         )
 
 
