@@ -51,6 +51,14 @@ def orientation_png(seed: int = 0) -> bytes:
     return cv2.imencode(".png", orientation.to_bgr8(orientation.encode(phi, label)))[1].tobytes()
 
 
+def photo_jpeg() -> bytes:
+    """skimage's astronaut portrait (512×512) as a JPEG."""
+    import cv2
+    import skimage.data
+
+    return cv2.imencode(".jpg", skimage.data.astronaut()[..., ::-1])[1].tobytes()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -18,7 +18,7 @@ import time
 
 import httpx
 
-from bench._common import model_dir, orientation_png, pct, server_timing, service
+from bench._common import model_dir, orientation_png, pct, photo_jpeg, server_timing, service
 
 STAGES = (
     "preprocess",
@@ -30,13 +30,6 @@ STAGES = (
     "reconstruct",
     "export",
 )
-
-
-def photo_jpeg() -> bytes:
-    import cv2
-    import skimage.data
-
-    return cv2.imencode(".jpg", skimage.data.astronaut()[..., ::-1])[1].tobytes()
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
 
     python -m bench.throughput [--model DIR] [--precision fp32|int8] [--strands 1024]
                                [--seconds 4] [--rounds 3] [--clients 1,4,16]
-                               [--threads N] [--workers N]
+                               [--threads N] [--workers N] [--photo]
 
 Ceilings (no HTTP, same thread settings as the service): `model` = the batched network
 alone (encoder, decoder, upsampling, strand decoder) at the service's max batch, run by
@@ -34,7 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from bench._common import model_dir, orientation_png, service
+from bench._common import model_dir, orientation_png, photo_jpeg, service
 
 
 def ceilings(
@@ -90,7 +90,9 @@ def ceilings(
     return rate(network), rate(full)
 
 
-def multipart(fields: dict[str, str], name: str, filename: str, data: bytes) -> tuple[bytes, str]:
+def multipart(
+    fields: dict[str, str], name: str, filename: str, data: bytes, media: str = "image/png"
+) -> tuple[bytes, str]:
     """(body, content type) of a multipart/form-data request with one file."""
     boundary = "hairnet-bench-boundary"
     parts = [
@@ -99,14 +101,16 @@ def multipart(fields: dict[str, str], name: str, filename: str, data: bytes) -> 
     ]
     parts.append(
         f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"; '
-        f'filename="{filename}"\r\nContent-Type: image/png\r\n\r\n'.encode()
+        f'filename="{filename}"\r\nContent-Type: {media}\r\n\r\n'.encode()
         + data
         + f"\r\n--{boundary}--\r\n".encode()
     )
     return b"".join(parts), f"multipart/form-data; boundary={boundary}"
 
 
-def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tuple[float, int, int]:
+def load(
+    url: str, clients: int, seconds: float, strands: int, fmt: str, photo: bool = False
+) -> tuple[float, int, int]:
     """(requests per second, errors, answers) of `clients` closed-loop clients for `seconds`.
 
     The clients share the machine's cores with the service, so each sends one request
@@ -115,8 +119,12 @@ def load(url: str, clients: int, seconds: float, strands: int, fmt: str) -> tupl
     httpx client took 5.3 ms.
     """
     host, port = url.removeprefix("http://").split(":")
-    fields = {"input": "orientation", "strands": str(strands), "format": fmt}
-    body, content_type = multipart(fields, "image", "o.png", orientation_png())
+    fields = {"strands": str(strands), "format": fmt}
+    if photo:  # the whole path: decoding, face and pose, mask, orientation field
+        body, content_type = multipart(fields, "image", "p.jpg", photo_jpeg(), "image/jpeg")
+    else:
+        fields["input"] = "orientation"
+        body, content_type = multipart(fields, "image", "o.png", orientation_png())
     done, errors = [0], [0]
     lock = threading.Lock()
     t_end = time.monotonic() + seconds
@@ -156,6 +164,9 @@ def main() -> None:
     p.add_argument("--max-batch", type=int, default=8)
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads a run")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 2, help="model workers")
+    p.add_argument(
+        "--photo", action="store_true", help="send a portrait JPEG (default: an orientation PNG)"
+    )
     a = p.parse_args()
     folder = model_dir(a.model)
     model_rate, pipe_rate = ceilings(
@@ -165,7 +176,8 @@ def main() -> None:
     print(
         f"model {folder} ({a.precision}), {a.strands} strands, format {a.format}, "
         f"{a.threads} onnxruntime threads × {a.workers} workers, batch ≤ {a.max_batch}, "
-        f"{a.rounds} rounds of {a.seconds:g} s windows"
+        f"{a.rounds} rounds of {a.seconds:g} s windows, "
+        f"{'portrait JPEG' if a.photo else 'orientation PNG'} uploads"
     )
     modes = {
         "on": {"HAIRNET_MAX_BATCH": str(a.max_batch), "HAIRNET_MAX_WAIT_MS": "5"},
@@ -183,13 +195,15 @@ def main() -> None:
             **extra,
         }
         with service(env) as server:
-            load(server.url, 2, 1.0, a.strands, a.format)  # warm
+            load(server.url, 2, 1.0, a.strands, a.format, a.photo)  # warm
             for _ in range(a.rounds):
                 model_rps, pipe_rps = model_rate(a.seconds), pipe_rate(a.seconds)
                 ceiling_rows.append((model_rps, pipe_rps))
                 for n in clients:
                     cpu0, own0 = server.cpu_seconds(), time.process_time()
-                    rps, errors, answers = load(server.url, n, a.seconds, a.strands, a.format)
+                    rps, errors, answers = load(
+                        server.url, n, a.seconds, a.strands, a.format, a.photo
+                    )
                     cpu1, own1 = server.cpu_seconds(), time.process_time()
                     if errors:
                         raise SystemExit(f"{errors} requests failed ({mode}, {n} clients)")

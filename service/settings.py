@@ -58,8 +58,9 @@ class Settings(BaseSettings):
         1,
         ge=1,
         le=256,
-        description="onnxruntime threads in one run of the HairNet graphs (strand decodes "
-        "over 8,192 cells use one per core; so does photo preprocessing).",
+        description="onnxruntime threads in one run of the HairNet graphs (batches that run "
+        "alone and strand decodes over 8,192 cells use one per core, as photo preprocessing "
+        "does).",
     )
     inter_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime inter-op threads.")
     blas_threads: int = Field(
