@@ -19,6 +19,7 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
+MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers (~0.3 GB at 30K strands)
 _ORIGIN = re.compile(r"^https?://[A-Za-z0-9.\-\[\]:]+(:\d{1,5})?$")
 
 
@@ -73,11 +74,11 @@ class Settings(BaseSettings):
 
     # ---------------------------------------------------------------- batching
     workers: int = Field(
-        default_factory=cpu_cores,
+        default_factory=lambda: min(cpu_cores(), MAX_DEFAULT_WORKERS),
         ge=1,
         le=64,
-        description="Model worker threads, batches in flight (default: the CPU cores; one "
-        "thread each beats one worker with several threads on a busy server).",
+        description="Model worker threads, batches in flight (default: the CPU cores, at most "
+        "16; one thread each beats one worker with several threads on a busy server).",
     )
     max_batch: int = Field(8, ge=1, le=256, description="Most requests in one model call.")
     max_wait_ms: float = Field(

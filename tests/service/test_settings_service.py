@@ -76,3 +76,13 @@ def test_blas_threads_applied_at_start(make_client, threads):
         # numpy's own OpenBLAS (the test process may hold others, loaded later by scipy)
         blas = [lib for lib in threadpool_info() if "numpy" in lib["filepath"]]
         assert blas and all(lib["num_threads"] == threads for lib in blas)
+
+
+def test_default_workers_follow_the_cores_within_bounds(monkeypatch):
+    """One worker per core, but never more than the field allows (a 96-core host must
+    still start) nor more than MAX_DEFAULT_WORKERS."""
+    import service.settings as settings_module
+
+    for cores, want in [(1, 1), (2, 2), (16, 16), (96, settings_module.MAX_DEFAULT_WORKERS)]:
+        monkeypatch.setattr(settings_module, "cpu_cores", lambda c=cores: c)
+        assert Settings().workers == want
