@@ -78,7 +78,7 @@ def _preprocess_settings(settings: Settings):
     from .preprocess import PreprocessSettings
 
     # a photo's preprocessing is one request's serial chain of small graphs: all cores
-    key = (settings.max_body_bytes, settings.max_image_pixels, cpu_cores())
+    key = (settings.max_body_bytes, settings.max_image_pixels)
     if key not in _PREPROCESS_SETTINGS:
         _PREPROCESS_SETTINGS[key] = PreprocessSettings(
             limits=_intake_limits(settings), threads=cpu_cores()

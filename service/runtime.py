@@ -109,7 +109,7 @@ class Runtime:
         return rt
 
     async def warm_up(self) -> None:
-        """One batch through the batcher at the default density, a run through every other
+        """One batch through the batcher at the default density, one run through every
         session, and the reconstruction kernel (first runs are slow)."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
@@ -118,7 +118,7 @@ class Runtime:
         deadline = time.monotonic() + max(self.settings.request_timeout_s, 60.0)
         jobs = [StrandJob(image=image, grid=grid)] * min(2, self.settings.max_batch)
         await self.batcher.submit_many(jobs, deadline)
-        await asyncio.to_thread(self.model.warm_up)  # the sessions the batch did not use
+        await asyncio.to_thread(self.model.warm_up)  # every session of both thread sets
         await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 

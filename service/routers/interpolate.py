@@ -222,7 +222,7 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
             req.format,
             req.bust,
             limiter=runtime.cpu,
-        )  # fmt: skip
+        )
         for out in outs
     ]
     timings["reconstruct"] = sum(a.reconstruct_s for a in answers)
