@@ -29,7 +29,7 @@ from .grow import DENSE, Hairstyle, generate
 from .render import render
 from .styles import CLASSES, random_style
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"  # 2: drapes, tucks, short cuts, a real class mix (styles.py)
 MIRROR_FRACTION = 0.5  # share of hairstyles that are mirrored copies (paper §3.2)
 BLEND_FRACTION = 0.15  # share that blend two styles of one class (paper §3.2)
 TEST_SEED = 20181008  # the fixed test split: `--seed 20181008`; training never uses it

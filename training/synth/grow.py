@@ -19,7 +19,7 @@ from hairnet.scalp import GRID, cell_centres, roots_at
 from hairnet.strands import POINTS
 
 from . import kernels
-from .styles import Style
+from .styles import DRAPE_FRONT, DRAPE_SHOULDER, DRAPE_SPLIT, Style
 
 STEPS = 99  # growth steps per strand (100 points), resampled evenly at the end
 DENSE = 10_000  # render strands per hairstyle, besides the grid strands
@@ -85,17 +85,29 @@ def sample_roots(rng: np.random.Generator, n: int, bust: Bust) -> np.ndarray:
 
 
 def _lengths(style: Style, roots: np.ndarray, uv: np.ndarray, bang: np.ndarray, rng) -> np.ndarray:
-    """(n,) strand lengths, metres: the style's profile over the scalp, with jitter."""
+    """(n,) strand lengths, metres: the style's profile over the scalp, with jitter.
+
+    The nape and the front can be shorter; `taper` shortens the sides and the back of
+    short cuts toward the hairline, so that the top is the longest part.
+    """
     nape = np.clip((1.77 - roots[:, 1]) / 0.08, 0, 1) * (roots[:, 2] < 0)
     front = np.clip((uv[:, 1] - 0.6) / 0.4, 0, 1)
-    profile = 1.0 - style.nape_short * nape - style.front_short * front
-    length = style.max_length * profile * rng.uniform(0.88, 1.0, len(roots))
+    low = np.clip((1.83 - roots[:, 1]) / 0.12, 0, 1) * (1.0 - 0.7 * front)
+    profile = 1.0 - style.nape_short * nape - style.front_short * front - style.taper * low
+    length = style.max_length * np.maximum(profile, 0.15) * rng.uniform(0.88, 1.0, len(roots))
     bang_len = style.bang_length * rng.uniform(0.85, 1.0, len(roots))
     length = np.where(bang, np.minimum(length, bang_len), length)
     return np.maximum(length, 0.01)
 
 
-def _comb(style: Style, roots, normals, uv, bang) -> np.ndarray:
+def _tucked(style: Style, roots: np.ndarray) -> np.ndarray:
+    """(n,) bool: the roots at the temples whose strands are tucked behind the ears."""
+    if not style.tuck:
+        return np.zeros(len(roots), bool)
+    return (np.abs(roots[:, 0]) > 0.045) & (roots[:, 1] < 1.80) & (roots[:, 2] > -0.05)
+
+
+def _comb(style: Style, roots, normals, uv, bang, tucked) -> np.ndarray:
     """(n, 3) unit combing directions, tangent to the scalp at each root."""
     side = np.tanh((roots[:, 0] - style.part_x) / 0.008) * style.part_strength
     front = np.clip((uv[:, 1] - 0.6) / 0.4, 0, 1)
@@ -105,19 +117,42 @@ def _comb(style: Style, roots, normals, uv, bang) -> np.ndarray:
         + style.comb_forward * front[:, None] * EZ
         - 0.3 * EY
     )
-    c_bang = 1.0 * EZ - 0.6 * EY + 0.3 * side[:, None] * EX
+    sweep = style.fringe_side * 0.9 + 0.3 * side * (1.0 - abs(style.fringe_side))
+    c_bang = 1.0 * EZ - 0.6 * EY + sweep[:, None] * EX
     c = np.where(bang[:, None], c_bang, c)
+    # tucked behind the ear: back over the ear, a little down
+    c_tuck = -1.0 * EZ - 0.35 * EY + 0.15 * np.sign(roots[:, 0])[:, None] * EX
+    c = np.where(tucked[:, None], c_tuck, c)
     c = c - (c * normals).sum(-1, keepdims=True) * normals
     return _normalize(c + 1e-6 * (-EZ))
 
 
-def _gravity(style: Style, roots: np.ndarray, rng) -> np.ndarray:
-    """(n, 3) unit directions a strand falls toward once gravity wins."""
+def _gravity(style: Style, roots: np.ndarray, tucked: np.ndarray, rng) -> np.ndarray:
+    """(n, 3) unit directions a strand falls toward once gravity wins.
+
+    Hair that drapes in front falls down and forward over the shoulders onto the chest;
+    the split between front and back runs along a line of root z (`drape_split`) at the
+    sides of the head, so neighbouring strands fall together, as real locks do.
+    """
     n = len(roots)
-    at_side = (np.abs(roots[:, 0]) > 0.03) & (roots[:, 2] > -0.04)
-    front = at_side & (rng.uniform(size=n) < style.drape_front)
-    z = np.where(front, 0.35, -0.25)[:, None] * EZ
-    out = np.sign(roots[:, 0])[:, None] * 0.05 * EX
+    side = np.where(roots[:, 0] >= 0, 1, -1)
+    lateral = np.abs(roots[:, 0]) > 0.025 + 0.01 * rng.uniform(size=n)
+    ahead = lateral & (roots[:, 2] > style.drape_split + 0.008 * rng.normal(size=n))
+    if style.drape == DRAPE_FRONT:
+        front = ahead
+    elif style.drape == DRAPE_SPLIT:
+        front = ahead & (side == style.drape_side)
+    elif style.drape == DRAPE_SHOULDER:
+        # all but the nape's lowest strands go round the neck to one shoulder
+        front = roots[:, 1] > 1.70 + 0.02 * rng.uniform(size=n)
+    else:
+        front = np.zeros(n, bool)
+    front &= ~tucked
+    # forward just enough to clear the shoulder; the torso's push-out lays it on the chest
+    z = np.where(front, 0.2, -0.25)[:, None] * EZ
+    out = side[:, None] * 0.05 * EX
+    if style.drape == DRAPE_SHOULDER:
+        out = np.where(front[:, None], style.drape_side * 0.4 * EX, out)
     return _normalize(-EY + z + out)
 
 
@@ -137,9 +172,10 @@ def grow(
     n = len(uv)
     roots, normals, _ = roots_at(uv[:, 0], uv[:, 1], bust)
     bang = style.bangs & (uv[:, 1] > 0.8) & (np.abs(roots[:, 0]) < 0.06)
+    tucked = _tucked(style, roots)
     length = _lengths(style, roots, uv, bang, rng)
-    comb = _comb(style, roots, normals, uv, bang)
-    fall = _gravity(style, roots, rng)
+    comb = _comb(style, roots, normals, uv, bang, tucked)
+    fall = _gravity(style, roots, tucked, rng)
     jitter = _normalize(rng.normal(size=(n, 3))) * style.noise
     stiff = style.stiffness * rng.uniform(0.8, 1.2, n)
     margin = 0.0015 + style.volume * rng.uniform(0, 1, n) ** 0.7

@@ -2,6 +2,11 @@
 
 A style is a handful of numbers; `training.synth.grow` turns it into strands. Ranges are
 chosen so every class of Table 1 is reachable and its strands look like that class.
+
+Generator v2 adds what v1 lacked against real hairstyle collections: long hair that
+drapes in front of one or both shoulders (decided with the parting), hair over one
+shoulder, hair tucked behind the ears, short cuts that lie close to the scalp with
+tapered sides and nape, side-swept fringes, and the class mix of a real collection.
 """
 
 from __future__ import annotations
@@ -21,8 +26,15 @@ LENGTH_RANGES = {
     "XXL": (0.70, 0.90),
 }
 CLASSES = tuple(f"{n} {c}" for n in LENGTHS for c in ("straight", "curly"))
-# how often each class is drawn: more of the common ones, as in the paper's database
-CLASS_WEIGHTS = np.array([0.5, 0.3, 1.6, 0.8, 1.2, 1.3, 1.0, 1.0, 0.9, 0.9, 0.5, 0.5])
+# How often each class is drawn: the paper authors' classing of the 343 USC-HairSalon
+# hairstyles (XS 20, S 110/19, M 28/65, L 29/27, XL 27/23, XXL 5/0, straight/curly). The two
+# classes that collection lacks (XS curly, XXL curly) keep a small weight so that every
+# class stays reachable.
+CLASS_WEIGHTS = np.array([20, 3, 110, 19, 28, 65, 29, 27, 27, 23, 5, 2], np.float64)
+
+# where long hair falls (Style.drape)
+DRAPE_BEHIND, DRAPE_FRONT, DRAPE_SPLIT, DRAPE_SHOULDER = range(4)
+DRAPES = ("behind", "front", "split", "over one shoulder")
 
 
 def class_index(length: str, curly: bool) -> int:
@@ -44,7 +56,14 @@ class Style:
     bend : arc length over which a strand turns toward its target direction
     volume : largest extra distance of a strand layer from the bust
     bangs : strands at the front hairline fall forward; bang_length caps them
-    drape_front : tendency of side strands to fall in front of the shoulders
+    drape : where hair that reaches the shoulders falls: DRAPE_BEHIND (all down the back),
+        DRAPE_FRONT (the side hair in front of both shoulders), DRAPE_SPLIT (in front on
+        the `drape_side` only), DRAPE_SHOULDER (all of it swept over one shoulder)
+    drape_side : +1 or −1, the side (sign of x) of DRAPE_SPLIT and DRAPE_SHOULDER
+    drape_split : root z, metres, in front of which side strands drape forward
+    tuck : the hair at the temples is tucked behind the ears
+    taper : how much shorter the sides and the nape are than the top (short cuts, 0–1)
+    fringe_side : sideways sweep of the fringe, −1 (toward −x) … 1 (toward +x)
     clumps, clump_strength : number of clumps, pull toward the clump (0–1)
     curl_kind : 0 straight, 1 waves (planar), 2 curls (helix)
     curl_radius, curl_period, curl_start : curl size, pitch, and unwound length at the root
@@ -66,7 +85,12 @@ class Style:
     volume: float
     bangs: bool
     bang_length: float
-    drape_front: float
+    drape: int
+    drape_side: int
+    drape_split: float
+    tuck: bool
+    taper: float
+    fringe_side: float
     clumps: int
     clump_strength: float
     curl_kind: int
@@ -119,25 +143,62 @@ def random_style(rng: np.random.Generator, class_id: int | None = None) -> Style
     else:
         curl_kind, radius, period = 0, 0.0, 0.05
 
-    bangs = bool(u() < (0.15 if short else 0.35))
+    # Long hair: the parting decides where it falls. A side parting sends the heavy side
+    # (away from the parting) forward more often, or the whole of it over one shoulder.
+    heavy = -int(np.sign(part_x)) if part_x != 0 else int(rng.choice([-1, 1]))
+    if part_kind == 0:
+        drape_p = [0.40, 0.35, 0.20, 0.05]
+    elif part_kind == 1:
+        drape_p = [0.30, 0.25, 0.30, 0.15]
+    else:
+        drape_p = [0.65, 0.20, 0.10, 0.05]
+    drape = int(rng.choice(4, p=drape_p)) if max_length >= 0.22 else DRAPE_BEHIND
+    drape_side = heavy if rng.uniform() < 0.8 else -heavy
+    if drape == DRAPE_SHOULDER:
+        # everything combs toward the shoulder it falls over: a parting beyond the far side
+        part_x, part_strength = float(-drape_side * 0.12), float(u(0.7, 1.0))
+
+    bangs = bool(u() < (0.30 if short else 0.35))
+    if short:
+        # short cuts lie on the scalp: little lift and volume, the sides and nape tapered
+        lift = u(0.25, 0.5) if max_length < 0.05 else u(0.02, 0.2)
+        volume = u(0.001, 0.006) if not curly else u(0.003, 0.012)
+        # gravity wins early, so the push-out of the head lays strands along the scalp
+        stiffness = u(0.01, 0.05)
+        taper = u(0.2, 0.8)
+        nape_short = u(0.2, 0.7)
+        bang_length = min(max_length, u(0.03, 0.10))
+    else:
+        lift = u(0.05, 0.4)
+        volume = u(0.003, 0.02) if not curly else u(0.008, 0.03)
+        stiffness = u(0.02, 0.10)
+        taper = u(0.0, 0.25) if max_length < 0.3 else 0.0
+        nape_short = u(0.0, 0.6)
+        bang_length = u(0.06, 0.16)
+    fringe_side = float(rng.choice([0.0, 1.0, -1.0], p=[0.5, 0.25, 0.25]) * u(0.4, 1.0))
     return Style(
         class_id=class_id,
         max_length=max_length,
-        nape_short=float(u(0.0, 0.6) if not short else u(0.0, 0.3)),
+        nape_short=float(nape_short),
         front_short=float(u(0.0, 0.5)),
         part_x=part_x,
         part_strength=part_strength,
         comb_side=float(u(0.3, 1.0)),
         comb_back=float(u(0.2, 1.0) if part_kind != 2 else u(0.8, 1.2)),
         comb_forward=float(u(0.0, 0.3)),
-        lift=float(u(0.4, 0.9) if max_length < 0.05 else u(0.05, 0.4)),
-        stiffness=float(u(0.02, 0.10) if not short else u(0.05, 0.15)),
+        lift=float(lift),
+        stiffness=float(stiffness),
         bend=float(u(0.01, 0.04)),
         # layers stand off the scalp by at most a quarter of the length (a buzz cut is flat)
-        volume=float(min(u(0.003, 0.02) if not curly else u(0.008, 0.03), 0.25 * max_length)),
+        volume=float(min(volume, 0.25 * max_length)),
         bangs=bangs,
-        bang_length=float(u(0.06, 0.16)),
-        drape_front=float(u(0.0, 1.0)),
+        bang_length=float(bang_length),
+        drape=drape,
+        drape_side=int(drape_side),
+        drape_split=float(u(-0.07, 0.02)),
+        tuck=bool(u() < (0.25 if max_length >= 0.12 else 0.0)),
+        taper=float(taper),
+        fringe_side=fringe_side,
         clumps=int(rng.integers(30, 200)),
         # clumps pull strands together by up to a few cm: weaker on short hair, where
         # that would stretch strands beyond their length
