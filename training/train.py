@@ -5,6 +5,12 @@ Single process (CPU, or one GPU with device=cuda):
     python -m training.train --config configs/cpu-half.json
     python -m training.train --config configs/cpu-half.json --max-minutes 60 --batch_size 16
     python -m training.train --config configs/cpu-half.json --resume     # continue out_dir
+    python -m training.train --config configs/cpu-half.json --init models/hairnet-v1
+
+`--init FOLDER` starts from the weights of a shipped model folder (its three ONNX graphs,
+`training.onnx_weights`) with a fresh optimiser and schedule: the shipped model is the
+resume point between machines, where checkpoints are not kept. The folder's model.json
+fixes the network configuration; a config or command line that asks for another is refused.
 
 Any config key can be overridden as `--key value` (dashes or underscores; a bare `--flag`
 sets a bool to true); unknown keys are refused. The resolved config is saved in every
@@ -51,6 +57,7 @@ import torch
 from .data import EpochSampler, ShardDataset, image_to_float, make_loader
 from .losses import HairLoss
 from .model import HairNet, ModelConfig
+from .onnx_weights import load_onnx_weights, model_config
 
 MODEL_KEYS = tuple(f.name for f in fields(ModelConfig))
 
@@ -59,6 +66,7 @@ MODEL_KEYS = tuple(f.name for f in fields(ModelConfig))
 class TrainConfig:
     # data
     data_dir: str = "data/train"  # shard folder (docs/ARCHITECTURE.md)
+    init: str = ""  # model folder whose ONNX weights start a new run ("" = random init)
     val_fraction: float = 0.05  # share of hairstyles held out, by seed hash
     max_hairstyles: int = 0  # 0 = all; else load only the first N of each split
     flip: bool = True  # mirror x ↔ −x augmentation, half the samples (in the workers)
@@ -296,7 +304,18 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         raise SystemExit(f"{len(train_data)} training samples < batch_size × world")
 
     # -------------------------------------------------------------- model, loss, optimiser
-    model = HairNet(cfg.model_config()).to(cfg.device)
+    model = HairNet(cfg.model_config())
+    if cfg.init and ckpt is None:
+        shipped = model_config(cfg.init)
+        if shipped != cfg.model_config():
+            raise SystemExit(
+                f"--init {cfg.init}: its network is {asdict(shipped)}, "
+                f"the config asks for {asdict(cfg.model_config())}"
+            )
+        load_onnx_weights(model, cfg.init)
+        if master:
+            print(f"initialised from the weights of {cfg.init}", file=sys.stderr)
+    model = model.to(cfg.device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)
     criterion = HairLoss(

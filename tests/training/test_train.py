@@ -153,6 +153,38 @@ def test_export_dynamo(run, tmp_path):
         assert p.shape == (2, 300, 2, 3)
 
 
+def test_init_from_an_exported_model_round_trips_its_weights(run, exported):
+    from training.onnx_weights import from_model_folder
+
+    out, _ = run
+    folder, _ = exported
+    trained = HairNet.from_checkpoint(out / "ckpt-latest.pt")
+    loaded = from_model_folder(folder)
+    own = trained.state_dict()
+    assert set(loaded.state_dict()) == set(own)
+    for k, v in loaded.state_dict().items():
+        torch.testing.assert_close(v, own[k], rtol=0, atol=1e-6, msg=k)
+
+
+def test_init_starts_training_from_the_shipped_weights(exported, shards, tmp_path):
+    folder, _ = exported
+    cfg, resume, overrides = config(shards, tmp_path, "--init", str(folder), "--max_steps", "1",
+                                    "--lr", "1e-12", "--warmup_steps", "0")  # fmt: skip
+    train(cfg, resume, overrides)
+    from training.onnx_weights import from_model_folder
+
+    start = from_model_folder(folder).state_dict()
+    after = torch.load(tmp_path / "ckpt-latest.pt", weights_only=False)["model"]
+    for k, v in start.items():  # one step at a vanishing lr: still the shipped weights
+        torch.testing.assert_close(after[k], v, rtol=0, atol=1e-5, msg=k)
+
+
+def test_init_refuses_another_network(exported, shards, tmp_path):
+    folder, _ = exported
+    with pytest.raises(SystemExit, match="its network is"):
+        train(*config(shards, tmp_path, "--init", str(folder), "--width", "0.25"))
+
+
 def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
     from training.evaluate import evaluate, markdown
 
