@@ -16,10 +16,18 @@ positions = root + offset, metres):
     collision: paper eq. 3 on the predicted strands (segment-length-weighted penetration
         into the 4 bust ellipsoids), with the ground truth's own value as a reference row
 
-Nearest neighbour (the paper's baseline): each test image is compared with every
-training image by L2 on a 32×32 descriptor of its hair region, (cos 2φ, sin 2φ, hair
-mask) averaged over 8×8 pixel blocks (2φ makes the undirected angle continuous); the
-prediction is the nearest training sample's hairstyle.
+Baselines, both from the training shards (`--train-data`):
+    nearest neighbour (the paper's): each test image is compared with every training
+        image by L2 on a 32×32 descriptor of its hair region, (cos 2φ, sin 2φ, hair mask)
+        averaged over 8×8 pixel blocks (2φ makes the undirected angle continuous); the
+        prediction is the nearest training sample's hairstyle;
+    average hairstyle: one fixed answer for every input, the mean training offsets at
+        every root. A model that does not beat it has learnt nothing from the image.
+A previous model goes in as another `--ablation previous=models/OLD`.
+
+Besides the overall table: the same columns per hairstyle class (SPEC §8), and per test
+hairstyle the mean point distance of every method (all points of all its views), from
+which "beats the average hairstyle on N% of test hairstyles" is counted.
 
 Writes `table2.json` and `table2.md` into --out (default runs/eval/<model name>).
 """
@@ -37,6 +45,7 @@ import torch
 
 from .data import ShardDataset, shard_paths, split_of
 from .losses import HairLoss, collision_loss
+from .synth.styles import CLASSES
 
 BLOCK = 8  # descriptor pooling: 256 / 8 = 32×32 cells
 
@@ -85,6 +94,17 @@ def descriptor(images: np.ndarray) -> np.ndarray:
     return pooled.reshape(n, -1)
 
 
+def training_rows(paths: list[Path], val_fraction: float) -> list[np.ndarray]:
+    """Per shard, the rows of the training split, decided over all seeds at once as
+    ShardDataset decides it (a tiny set still gets its one validation hairstyle)."""
+    seeds = []
+    for p in paths:
+        with np.load(p) as f:
+            seeds.append(f["seeds"])
+    train = ~split_of(np.concatenate(seeds), val_fraction)
+    return [np.flatnonzero(k) for k in np.split(train, np.cumsum([len(x) for x in seeds])[:-1])]
+
+
 class NearestNeighbour:
     """Nearest training image by descriptor → that sample's hairstyle.
 
@@ -95,9 +115,9 @@ class NearestNeighbour:
     def __init__(self, train_dir: str | Path, val_fraction: float = 0.05):
         self.paths = shard_paths(train_dir)
         descs, owners = [], []  # owners: (shard, row) of every training image
-        for s, p in enumerate(self.paths):
+        rows = training_rows(self.paths, val_fraction)
+        for s, (p, keep) in enumerate(zip(self.paths, rows, strict=True)):
             with np.load(p) as f:
-                keep = np.flatnonzero(~split_of(f["seeds"], val_fraction))
                 images = f["images"][keep]  # (k, V, 3, 256, 256) uint8
             k, v = images.shape[:2]
             descs.append(descriptor(images.reshape(k * v, *images.shape[2:])))
@@ -123,6 +143,33 @@ class NearestNeighbour:
             offsets[at] = o.astype(np.float32).transpose(0, 3, 4, 1, 2)
             curv[at] = c.astype(np.float32).transpose(0, 3, 1, 2)
         return offsets, curv
+
+
+class AverageHairstyle:
+    """The mean training hairstyle: offsets (100, 3, 32, 32) and curvatures (100, 32, 32)
+    averaged over the training split's hairstyles, streamed shard by shard."""
+
+    def __init__(self, train_dir: str | Path, val_fraction: float = 0.05):
+        offsets = np.zeros((100, 3, 32, 32))
+        curv = np.zeros((100, 32, 32))
+        n = 0
+        paths = shard_paths(train_dir)
+        for p, keep in zip(paths, training_rows(paths, val_fraction), strict=True):
+            with np.load(p) as f:
+                o = f["offsets"][keep].astype(np.float64)  # (k, 32, 32, 100, 3)
+                c = f["curvatures"][keep].astype(np.float64)  # (k, 32, 32, 100)
+            offsets += o.sum(0).transpose(2, 3, 0, 1)
+            curv += c.sum(0).transpose(2, 0, 1)
+            n += len(keep)
+        if n == 0:
+            raise ValueError(f"{train_dir} has no training hairstyles")
+        self.count = n
+        self.offsets = torch.from_numpy((offsets / n).astype(np.float32))
+        self.curvatures = torch.from_numpy((curv / n).astype(np.float32))
+
+    def strands(self, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The same answer b times: (b, 100, 3, 32, 32), (b, 100, 32, 32)."""
+        return self.offsets.expand(b, -1, -1, -1, -1), self.curvatures.expand(b, -1, -1, -1)
 
 
 # ------------------------------------------------------------------------------ metrics
@@ -173,6 +220,13 @@ class Table2:
         }
 
 
+def sample_distance(positions: torch.Tensor, offsets: torch.Tensor, mask: torch.Tensor):
+    """(b,) mean point distance, metres, over the valid cells of each sample (all points)."""
+    d = (positions - offsets).square().sum(2).sqrt()  # (b, 100, 32, 32)
+    m = mask.expand_as(d)
+    return (d * m).sum((1, 2, 3)) / m[0].sum()
+
+
 def split_positions(positions: np.ndarray) -> torch.Tensor:
     """(N, 300, H, W) network positions → (N, 100, 3, H, W) tensor."""
     n, _, h, w = positions.shape
@@ -189,40 +243,80 @@ def evaluate(
     batch: int = 8,
     threads: int = 2,
 ) -> dict:
-    """Table 2 rows for every model, nearest neighbour (if train_dir) and ground truth."""
+    """Table 2 rows for every model, the baselines (if train_dir) and ground truth; the
+    same per class; per test hairstyle, every method's mean point distance."""
     t0 = time.time()
     test = ShardDataset(data_dir, split)
     n = min(len(test), max_samples or len(test))
     loss = HairLoss()
     predictors = {name: Predictor(path, threads) for name, path in models.items()}
-    tables = {name: Table2(loss) for name in predictors}
-    truth = Table2(loss)
-    nn_model = None
+    methods = list(predictors)
+    nn_model = average = None
     if train_dir:
         nn_model = NearestNeighbour(train_dir)
-        tables["nearest neighbour"] = Table2(loss)
+        average = AverageHairstyle(train_dir)
+        methods += ["nearest neighbour", "average hairstyle"]
         print(f"NN database: {len(nn_model.owners)} training images", file=sys.stderr)
+    tables = {name: Table2(loss) for name in methods}
+    by_class: dict[int, dict[str, Table2]] = {}
+    per_sample = {name: [] for name in methods}  # mean point distance of every sample
+    truth = Table2(loss)
     for lo in range(0, n, batch):
         samples = [test[i] for i in range(lo, min(n, lo + batch))]
         b = torch.utils.data.default_collate(samples)
         images = b["image"].numpy().astype(np.float32) / np.float32(255.0)
         targets = (b["offsets"], b["curvatures"], b["visibility"])
+        classes = test.classes[b["hairstyle"].numpy()].astype(int)
+        answers = {}
         for name, predict in predictors.items():
             p, c = predict(images)
-            tables[name].update(split_positions(p), torch.from_numpy(c), *targets)
+            answers[name] = (split_positions(p), torch.from_numpy(c))
         if nn_model is not None:
             o, c = nn_model.strands(nn_model.nearest(b["image"].numpy()))
-            tables["nearest neighbour"].update(torch.from_numpy(o), torch.from_numpy(c), *targets)
+            answers["nearest neighbour"] = (torch.from_numpy(o), torch.from_numpy(c))
+            answers["average hairstyle"] = average.strands(len(samples))
+        for name, (p, c) in answers.items():
+            tables[name].update(p, c, *targets)
+            per_sample[name].append(sample_distance(p, b["offsets"], loss.mask))
+            for cid in np.unique(classes):
+                sel = torch.from_numpy(classes == cid)
+                row = by_class.setdefault(int(cid), {m: Table2(loss) for m in methods})
+                row[name].update(p[sel], c[sel], *(t[sel] for t in targets))
         truth.update(b["offsets"], b["curvatures"], *targets)
     rows = {name: t.result() for name, t in tables.items()}
     rows["ground truth"] = {"collision": truth.result()["collision"], "samples": n}
+    hairstyles = test.seeds[np.arange(n) // test.n_views]  # (n,) the sample's hairstyle seed
+    per_hair = {}
+    for name, chunks in per_sample.items():
+        d = torch.cat(chunks).numpy()
+        per_hair[name] = {int(s): float(d[hairstyles == s].mean()) for s in np.unique(hairstyles)}
     return {
         "data": str(data_dir),
         "split": split,
         "train_data": str(train_dir) if train_dir else None,
+        "average_of": average.count if average is not None else None,
         "models": {k: str(v) for k, v in models.items()},
         "seconds": round(time.time() - t0, 1),
         "rows": rows,
+        "classes": {
+            CLASSES[c]: {name: t.result() for name, t in row.items()}
+            for c, row in sorted(by_class.items())
+        },
+        "per_hairstyle_mean_m": per_hair,
+        "beats_average": beats(per_hair, "average hairstyle"),
+    }
+
+
+def beats(per_hair: dict[str, dict[int, float]], baseline: str) -> dict[str, float]:
+    """Share of test hairstyles on which each method's mean point distance is below the
+    baseline's (empty without the baseline)."""
+    if baseline not in per_hair:
+        return {}
+    base = per_hair[baseline]
+    return {
+        name: float(np.mean([d[s] < base[s] for s in base]))
+        for name, d in per_hair.items()
+        if name != baseline
     }
 
 
@@ -245,6 +339,22 @@ def markdown(result: dict) -> str:
     n = result["rows"]["ground truth"]["samples"]
     lines.append("")
     lines.append(f"{n} test samples from `{result['data']}` (split {result['split']}).")
+    if result.get("beats_average"):
+        lines.append("")
+        wins = ", ".join(f"{k} {100 * v:.0f}%" for k, v in result["beats_average"].items())
+        lines.append(f"Test hairstyles on which a method beats the average hairstyle: {wins}.")
+    if result.get("classes"):
+        methods = list(next(iter(result["classes"].values())))
+        lines += ["", "Visible / invisible mean position error (cm) per class:", ""]
+        lines.append("| class | samples | " + " | ".join(methods) + " |")
+        lines.append("|" + "---|" * (len(methods) + 2))
+        for cls, row in result["classes"].items():
+            cells = [
+                f"{100 * r['pos_visible_mean_m']:.1f} / {100 * r['pos_invisible_mean_m']:.1f}"
+                for r in row.values()
+            ]
+            samples = next(iter(row.values()))["samples"]
+            lines.append(f"| {cls} | {samples} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -261,6 +371,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--no-nn", action="store_true", help="skip the nearest-neighbour baseline")
     p.add_argument("--out", default=None, help="output folder (default runs/eval/<model>)")
+    p.add_argument("--fit", action="store_true",
+                   help="also the reprojection metrics and Table 2 with and without the "
+                   "service's fitting stage (training.fit_eval; model folders only)")  # fmt: skip
     a = p.parse_args(argv)
 
     model = Path(a.model)
@@ -284,6 +397,14 @@ def main(argv: list[str] | None = None) -> None:
     (out / "table2.md").write_text(table)
     print(table)
     print(f"wrote {out}/table2.json and table2.md", file=sys.stderr)
+    if a.fit:
+        from .fit_eval import fit_markdown, fit_metrics
+
+        fitted = fit_metrics(str(model), a.data, a.max_samples)
+        (out / "fit.json").write_text(json.dumps(fitted, indent=2) + "\n")
+        (out / "fit.md").write_text(fit_markdown(fitted))
+        print(fit_markdown(fitted))
+        print(f"wrote {out}/fit.json and fit.md", file=sys.stderr)
 
 
 def training_data_of(model: Path) -> str | None:

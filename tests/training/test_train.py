@@ -193,7 +193,9 @@ def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
     result = evaluate({"HairNet": str(folder), "checkpoint": str(out / "ckpt-latest.pt")},
                       str(test_shards), train_dir=str(shards))  # fmt: skip
     rows = result["rows"]
-    assert set(rows) == {"HairNet", "checkpoint", "nearest neighbour", "ground truth"}
+    assert set(rows) == {
+        "HairNet", "checkpoint", "nearest neighbour", "average hairstyle", "ground truth"
+    }  # fmt: skip
     assert rows["HairNet"]["samples"] == 6
     for k in ("pos_visible_mean_m", "pos_invisible_mse_m2", "curvature_mse_m2", "collision"):
         assert np.isfinite(rows["HairNet"][k])
@@ -203,3 +205,31 @@ def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
     )
     assert rows["nearest neighbour"]["pos_visible_mean_m"] > 0
     assert "| nearest neighbour |" in markdown(result)
+    # per class: the samples of every class add up to the whole test set
+    assert sum(c["HairNet"]["samples"] for c in result["classes"].values()) == 6
+    # per hairstyle: the samples' hairstyles, a share in [0, 1] that beat the average
+    per_hair = result["per_hairstyle_mean_m"]
+    assert set(per_hair["HairNet"]) == set(per_hair["average hairstyle"])
+    assert set(result["beats_average"]) == {"HairNet", "checkpoint", "nearest neighbour"}
+    assert "beats the average hairstyle" in markdown(result)
+
+
+def test_average_hairstyle_is_the_mean_training_offsets(shards):
+    from training.data import ShardDataset
+    from training.evaluate import AverageHairstyle
+
+    train = ShardDataset(shards, "train")
+    avg = AverageHairstyle(shards)
+    assert avg.count == train.n_hairstyles
+    want = train.offsets.astype(np.float64).mean(0)  # (100, 3, 32, 32)
+    np.testing.assert_allclose(avg.offsets.numpy(), want, atol=1e-6)
+    o, c = avg.strands(3)
+    assert o.shape == (3, 100, 3, 32, 32) and c.shape == (3, 100, 32, 32)
+
+
+def test_beats_counts_hairstyles_below_the_baseline():
+    from training.evaluate import beats
+
+    per_hair = {"m": {1: 0.1, 2: 0.3, 3: 0.2}, "avg": {1: 0.2, 2: 0.2, 3: 0.25}}
+    assert beats(per_hair, "avg") == {"m": 2 / 3}
+    assert beats(per_hair, "missing") == {}
