@@ -40,11 +40,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None, help="processes (all cores)")
     p.add_argument("--shard-size", type=int, default=16, help="hairstyles per shard (16)")
     p.add_argument("--dense", type=int, default=10_000, help="render strands (10000)")
+    p.add_argument("--photo-fraction", type=float, default=0.0,
+                   help="share of views whose directions are estimated the photo way from a "
+                   "shaded grey render, by the service's own estimator (0)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     if a.count < 1 or a.views < 1 or a.shard_size < 1 or a.dense < 1:
         p.error("--count, --views, --shard-size and --dense must be positive")
-    recipe = Recipe(a.count, a.views, a.seed, a.shard_size, a.dense)
+    if not 0.0 <= a.photo_fraction <= 1.0:
+        p.error("--photo-fraction must be within [0, 1]")
+    recipe = Recipe(a.count, a.views, a.seed, a.shard_size, a.dense, a.photo_fraction)
     write_dataset(a.out, recipe, a.workers, progress=not a.quiet)
     return 0
 

@@ -44,6 +44,7 @@ class Recipe:
     seed: int = 0
     shard_size: int = 16
     dense: int = DENSE
+    photo_fraction: float = 0.0  # share of views made the photo way (training.synth.photo)
 
     @property
     def shards(self) -> int:
@@ -68,26 +69,46 @@ def make_hairstyle(
     return hair, rng
 
 
-def make_sample(seed: int, index: int, views: int, dense: int = DENSE) -> dict[str, np.ndarray]:
+def make_sample(
+    seed: int, index: int, views: int, dense: int = DENSE, photo_fraction: float = 0.0
+) -> dict[str, np.ndarray]:
     """Hairstyle `index` of the dataset with `seed`, rendered: the arrays of one shard row."""
     hair, rng = make_hairstyle(seed, index, dense)
-    return render_sample(hair, rng, views, seed=index)
+    photo_rng = np.random.default_rng([seed, index, 1])  # views stay those of photo_fraction 0
+    return render_sample(hair, rng, views, seed=index, photo_fraction=photo_fraction,
+                         photo_rng=photo_rng)  # fmt: skip
 
 
 def render_sample(
-    hair: Hairstyle, rng: np.random.Generator, views: int, seed: int
+    hair: Hairstyle,
+    rng: np.random.Generator,
+    views: int,
+    seed: int,
+    photo_fraction: float = 0.0,
+    photo_rng: np.random.Generator | None = None,
 ) -> dict[str, np.ndarray]:
-    """Render a hairstyle from `views` random views into the arrays of one shard row."""
+    """Render a hairstyle from `views` random views into the arrays of one shard row.
+
+    photo_fraction : share of the views whose direction channels are made the photo way
+        (`training.synth.photo`), drawn with `photo_rng`
+    """
     bust = Bust()
     long_hair = hair.longest_centreline > 0.8
     roots = hair.grid[:, :, :1]
-    images, visible, params = [], [], []
+    images, visible, params, photo = [], [], [], []
     for _ in range(views):
         view = random_view(rng, long_hair)
         r = render(hair, view, bust, rng)
-        images.append(np.round(r.image * 255).astype(np.uint8))
+        image = r.image
+        as_photo = photo_fraction > 0 and photo_rng.uniform() < photo_fraction
+        if as_photo:
+            from .photo import photo_image
+
+            image = photo_image(hair, view, bust, r.image[2], photo_rng)
+        images.append(np.round(image * 255).astype(np.uint8))
         visible.append(r.visible)
         params.append(view.as_array())
+        photo.append(as_photo)
     offsets = np.where(hair.mask[:, :, None, None], hair.grid - roots, 0.0)
     return {
         "images": np.stack(images),
@@ -95,6 +116,7 @@ def render_sample(
         "curvatures": curvature(hair.grid).astype(np.float16),
         "visibility": np.stack(visible),
         "views": np.stack(params),
+        "photo": np.array(photo, bool),
         "classes": np.int8(hair.class_id),
         "seeds": np.int64(seed),
     }
@@ -111,7 +133,10 @@ def write_shard(rows: list[dict[str, np.ndarray]], out: Path, shard: int) -> Non
 def _make_shard(recipe: Recipe, shard: int, out: Path) -> tuple[int, int]:
     start = shard * recipe.shard_size
     stop = min(start + recipe.shard_size, recipe.count)
-    rows = [make_sample(recipe.seed, i, recipe.views, recipe.dense) for i in range(start, stop)]
+    rows = [
+        make_sample(recipe.seed, i, recipe.views, recipe.dense, recipe.photo_fraction)
+        for i in range(start, stop)
+    ]
     write_shard(rows, out, shard)
     return shard, stop - start
 
@@ -146,6 +171,7 @@ def write_dataset(
     meta_path = out / "meta.json"
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
+        old["recipe"] = {**Recipe(count=0).__dict__, **old["recipe"]}  # fields added since
         if old["recipe"] != meta["recipe"] or old["scalp_hash"] != meta["scalp_hash"]:
             raise SystemExit(f"{out} holds a different dataset ({old['recipe']}); use a new --out")
     else:
