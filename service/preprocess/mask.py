@@ -63,7 +63,9 @@ class FaceGeometry:
     up : (2,) unit vector from chin to forehead (image axes, y down);
     oval : (N, N) bool, inside the landmark face oval;
     skin : (N, N) bool, the oval's inner part below the eyebrows (skin colour samples);
-    brow_level : height of the eyebrows above the chin, face heights (see `along_up`)."""
+    brow_level : height of the eyebrows above the chin, face heights (see `along_up`);
+    features : (N, N) bool, the eyes, brows, nose and mouth (landmark hulls, grown): never
+    hair, even under a lock."""
 
     points: np.ndarray
     height: float
@@ -71,6 +73,7 @@ class FaceGeometry:
     oval: np.ndarray
     skin: np.ndarray
     brow_level: float
+    features: np.ndarray
 
     @classmethod
     def from_points(cls, points: np.ndarray, n: int) -> FaceGeometry:
@@ -94,7 +97,13 @@ class FaceGeometry:
         holes = cv2.dilate(holes, np.ones((k, k), np.uint8))
         skin = (inner > 0) & below_brow & (holes == 0)
         brow_level = float((brow.mean(0) - chin) @ up / max(height, 1e-9))
-        return cls(pts, height, up, oval > 0, skin, brow_level)
+        parts = np.zeros((n, n), np.uint8)
+        for idx in (_RIGHT_EYE, _LEFT_EYE, _MOUTH, _NOSE, face.RIGHT_BROW, face.LEFT_BROW):
+            hull = cv2.convexHull(np.round(pts[list(idx)] - 0.5).astype(np.int32))
+            cv2.fillConvexPoly(parts, hull, 1)
+        kf = max(3, int(0.04 * height) | 1)
+        features = cv2.dilate(parts, np.ones((kf, kf), np.uint8)) > 0
+        return cls(pts, height, up, oval > 0, skin, brow_level, features)
 
     def along_up(self, n: int) -> np.ndarray:
         """(N, N) float32: signed distance of every pixel from the chin along `up`, in face
@@ -120,6 +129,7 @@ _RIGHT_EYE = (33, 7, 163, 144, 145, 153, 154, 155, 133, 173, 157, 158, 159, 160,
 _LEFT_EYE = (263, 249, 390, 373, 374, 380, 381, 382, 362, 398, 384, 385, 386, 387, 388, 466)
 _MOUTH = (61, 146, 91, 181, 84, 17, 314, 405, 321, 375, 291, 409, 270, 269, 267, 0, 37, 39,
           40, 185)  # fmt: skip
+_NOSE = (168, 6, 197, 195, 5, 4, 1, 2, 98, 327, 129, 358, 64, 294)
 
 
 # ---------------------------------------------------------------- colour model
@@ -130,32 +140,30 @@ def _colour_index(rgb: np.ndarray, bins: int) -> np.ndarray:
     return (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
 
 
-def _histogram(idx: np.ndarray, where: np.ndarray, bins: int, blur: float) -> np.ndarray:
-    """(bins³,) float32 colour density of the pixels `where`, smoothed over neighbouring
-    cells (separable Gaussian, `blur` cells) so that unseen but close colours get mass."""
-    h = np.bincount(idx[where], minlength=bins**3).astype(np.float32).reshape(bins, bins, bins)
-    if blur > 0:
-        c = np.arange(bins, dtype=np.float32)
-        g = np.exp(-0.5 * ((c[:, None] - c[None, :]) / blur) ** 2)
-        for _ in range(3):  # blur the first axis, then rotate the axes: three passes
-            h = (g @ h.reshape(bins, -1)).reshape(bins, bins, bins).transpose(1, 2, 0)
-    total = float(h.sum())
-    return (h / total).reshape(-1).astype(np.float32) if total > 0 else h.reshape(-1)
-
-
 @dataclass(frozen=True)
 class DefaultMaskSettings:
-    """Tuning of the built-in hair mask; distances in face heights (forehead–chin)."""
+    """Tuning of the built-in hair mask; distances in face heights (forehead–chin).
 
-    person_threshold: float = 0.5
-    cap_above: float = 1.0  # hair cap reaches this far above the forehead landmark
-    cap_width: float = 0.95  # … and this far either side of the face axis
-    long_hair_width: float = 1.3  # long-hair zone: either side of the axis, below the cap
+    The mask has no head box: any pixel of the person may be hair. The zones below only
+    choose where the colour/texture models take their *samples* and where the prior leans."""
+
+    person_threshold: float = 0.5  # confident person (the clothes sample, the prior's edge)
+    person_floor: float = 0.3  # below this person probability a pixel is never hair
+    seed_above: float = 1.0  # hair samples: up to this far above the forehead landmark …
+    seed_width: float = 0.95  # … and this far either side of the face axis
+    seed_person: float = 0.8  # … where the person probability is at least this
+    clothes_below: float = 0.6  # clothes samples: the person this far below the chin
     neck_top: float = 0.3  # no hair in the neck strip: below this (0 = chin) …
+    neck_bottom: float = -0.5  # … above this (the throat, not the chest) …
     neck_width: float = 0.42  # … and within this of the face axis
-    fringe_above_brow: float = 0.1  # fringe candidates in the oval start this far over the brows
+    face_prior: float = 0.15  # P(hair) before evidence inside the face oval (locks)
+    body_prior: float = 0.5  # … on the rest of the person
+    texture_weight: float = 0.35  # weight of the texture log-likelihood ratio
     colour_bins: int = 16
     colour_blur: float = 0.8
+    texture_bins: int = 8  # coherence × log-energy histogram, bins per axis
+    texture_sigma: float = 1.5  # structure-tensor window, px of the 256 frame
+    max_log_ratio: float = 4.0  # each likelihood ratio is clipped to ± this (nats)
     min_hair_seed: int = 30  # px: fewer confident hair pixels → no colour model
 
 
@@ -169,6 +177,79 @@ class HairMaskResult:
     extra: dict = field(default_factory=dict)
 
 
+def texture_index(grey: np.ndarray, bins: int, sigma: float) -> np.ndarray:
+    """(N, N) int32 index of a bins² histogram cell of the local orientation texture.
+
+    Axes: the structure tensor's coherence ((λ1 − λ2) / (λ1 + λ2), 0 isotropic … 1 one
+    direction) and its log energy (log(1 + λ1 + λ2), scaled to the image's own
+    maximum). Hair is strongly oriented *and* textured; skin is smooth, flat backdrops
+    have no energy, most clothes are less oriented. About 1 ms at 256².
+
+    grey : (N, N) uint8; sigma : tensor window, px
+    """
+    g = grey.astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    jxx = cv2.GaussianBlur(gx * gx, (0, 0), sigma)
+    jyy = cv2.GaussianBlur(gy * gy, (0, 0), sigma)
+    jxy = cv2.GaussianBlur(gx * gy, (0, 0), sigma)
+    trace = jxx + jyy
+    coh = np.sqrt((jxx - jyy) ** 2 + 4 * jxy * jxy) / np.maximum(trace, 1e-6)
+    energy = np.log1p(trace)
+    top = max(float(cv2.minMaxLoc(energy)[1]), 1e-6)  # the window already smooths it
+    qc = np.clip((coh * bins).astype(np.int32), 0, bins - 1)
+    qe = np.clip((energy * (bins / top)).astype(np.int32), 0, bins - 1)
+    return qc * bins + qe
+
+
+def _density(values: np.ndarray, bins: int, dims: int, blur: float) -> np.ndarray:
+    """(bins**dims,) float32 normalised histogram of cell indices `values`, Gaussian-smoothed
+    over `blur` cells on every axis (so that unseen but close values get mass)."""
+    shape = (bins,) * dims
+    h = np.bincount(values, minlength=bins**dims).astype(np.float32).reshape(shape)
+    if blur > 0:
+        c = np.arange(bins, dtype=np.float32)
+        g = np.exp(-0.5 * ((c[:, None] - c[None, :]) / blur) ** 2)
+        for _ in range(dims):  # blur the first axis, then rotate the axes
+            h = np.moveaxis((g @ h.reshape(bins, -1)).reshape(shape), 0, -1)
+    total = float(h.sum())
+    return (h / total).reshape(-1).astype(np.float32) if total > 0 else h.reshape(-1)
+
+
+class _Model:
+    """Hair vs not-hair likelihoods of one feature (colour or texture cell indices)."""
+
+    def __init__(self, idx: np.ndarray, bins: int, dims: int, blur: float) -> None:
+        self.idx, self.bins, self.dims, self.blur = idx, bins, dims, blur
+
+    def fit(self, hair: np.ndarray, others: list[np.ndarray]) -> None:
+        """hair : (N, N) bool hair samples; others : (N, N) bool samples of each kind of
+        not-hair (skin, backdrop, clothes). Each not-hair sample first drops the pixels
+        whose value the hair density explains better than the sample's own: a lock over
+        the cheek, or long hair over the chest, is not taken as skin or clothes. (A
+        stricter rule fails the other way: where long hair covers most of the chest, the
+        clothes sample *is* mostly hair and would keep it.)"""
+        b, dims, blur = self.bins, self.dims, self.blur
+        self.hair = _density(self.idx[hair], b, dims, blur)
+        kept = []
+        for w in others:
+            v = self.idx[w]
+            if v.size < 16:
+                continue
+            own = _density(v, b, dims, blur)
+            v = v[self.hair[v] <= own[v]]
+            if v.size >= 16:
+                kept.append(_density(v, b, dims, blur))
+        n = self.hair.size
+        self.other = np.mean(kept, axis=0) if kept else np.full(n, 1.0 / n, np.float32)
+
+    def log_ratio(self, clip: float) -> np.ndarray:
+        """(N, N) float32 log p(value | hair) − log p(value | not hair), clipped."""
+        eps = np.float32(1e-3 / self.hair.size)
+        lr = np.log(self.hair + eps) - np.log(self.other + eps)
+        return np.clip(lr, -clip, clip).astype(np.float32)[self.idx]
+
+
 def default_hair(
     crop_rgb: np.ndarray,
     valid: np.ndarray,
@@ -176,19 +257,20 @@ def default_hair(
     cache: models.SessionCache,
     settings: DefaultMaskSettings | None = None,
 ) -> HairMaskResult:
-    """The built-in hair mask in the analysis frame.
+    """The built-in hair mask in the analysis frame: all the hair connected to the head.
 
-    1. person = selfie segmentation > threshold, inside the photo;
-    2. zones by face geometry: the *cap* (above the chin, within `cap_width` of the face
-       axis, up to `cap_above` over the forehead) and the *long-hair zone* below it
-       (within `long_hair_width`);
-    3. candidates = person in either zone, minus the face oval (grown by 6 %) and the
-       neck strip under the chin;
-    4. colour model (Lab histograms): hair colours from the confident part of the cap
-       (above the forehead landmark), non-hair colours from the face skin, from the
-       background and from the person's torso centre; each candidate is kept when
-       P(hair | colour) beats the rest, with a prior favouring the cap;
-    5. cleanup: the connected parts that touch the cap, small holes filled, softened edge.
+    1. person = selfie segmentation, inside the photo; pixels under `person_floor`, the
+       eyes, brows, nose and mouth, and the neck strip under the chin are never hair;
+    2. samples: hair = the confident person above the forehead landmark (outside the face
+       oval); not hair = the face skin, the backdrop, and the person's clothes below the
+       chin — each purified of the values the hair density explains better (`_Model.fit`);
+    3. two naive-Bayes features, per photo: colour (Lab histogram) and orientation texture
+       (structure-tensor coherence × energy, `texture_index`); log-odds = prior (low in the
+       face oval, where only locks are hair) + colour ratio + weighted texture ratio, lightly
+       smoothed;
+    4. hair = log-odds > 0, the connected parts that touch the hair samples — down to the
+       frame's edge, over the face, over the shoulders: no head box;
+    5. cleanup: small holes filled, softened edge.
 
     crop_rgb : (N, N, 3) uint8 analysis crop; valid : (N, N) bool, inside the photo
     returns : HairMaskResult with hair (N, N) float32
@@ -198,42 +280,41 @@ def default_hair(
     person_p = person_probability(crop_rgb, cache)
     person = (person_p > s.person_threshold) & valid
     up = geometry.along_up(n)
-    top = 1.0  # the forehead landmark, by the definition of `along_up`
     across = geometry.across(n)
-    cap = (up > 0.15) & (up < top + s.cap_above) & (across < s.cap_width)
-    long_zone = (up <= 0.15) & (across < s.long_hair_width) & ~cap
     # the throat and the underside of the jaw are shadowed skin, often hair-coloured
-    neck = (up < s.neck_top) & (across < s.neck_width)
+    neck = (up < s.neck_top) & (up > s.neck_bottom) & (across < s.neck_width)
     k = max(3, int(0.06 * geometry.height) | 1)
     face_out = cv2.dilate(geometry.oval.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
-    candidates = person & (cap | long_zone) & ~face_out & ~neck
-    # the forehead part of the oval may hold a fringe: a candidate well above the brows
-    fringe = person & geometry.oval & (up > geometry.brow_level + s.fringe_above_brow)
+    allowed = valid & (person_p > s.person_floor) & ~neck & ~geometry.features
+    seed = allowed & ~face_out & (person_p > s.seed_person)
+    seed &= (up > 1.0) & (up < 1.0 + s.seed_above) & (across < s.seed_width)
+    if int(seed.sum()) < s.min_hair_seed:  # no crown to learn from: the person above the brows
+        hair = allowed & person & ~face_out & (up > geometry.brow_level) & (across < s.seed_width)
+        return _finish(hair, seed | hair, person, geometry, n, person_p, {"colour_model": False})
 
-    idx = _colour_index(crop_rgb, s.colour_bins)
-    seed = candidates & (up > top) & (person_p > 0.8)
-    if int(seed.sum()) < s.min_hair_seed:
-        hair = candidates & cap
-        extra = {"colour_model": False}
-    else:
-        h_hair = _histogram(idx, seed, s.colour_bins, s.colour_blur)
-        others = []
-        if geometry.skin.any():
-            others.append(_histogram(idx, geometry.skin & valid, s.colour_bins, s.colour_blur))
-        background = valid & (person_p < 0.2)
-        if background.any():
-            others.append(_histogram(idx, background, s.colour_bins, s.colour_blur))
-        torso = person & (up < -0.6) & (across < 0.45)
-        if torso.sum() > s.min_hair_seed:
-            others.append(_histogram(idx, torso, s.colour_bins, s.colour_blur))
-        h_other = np.mean(others, axis=0) if others else np.full_like(h_hair, 1.0 / h_hair.size)
-        prior = np.where(cap, 0.7, np.where(long_zone, 0.35, 0.5)).astype(np.float32)
-        ph = h_hair[idx] * prior
-        po = h_other[idx] * (1.0 - prior)
-        p_hair = ph / np.maximum(ph + po, 1e-12)
-        hair = (candidates | fringe) & (p_hair > 0.5)
-        extra = {"colour_model": True}
-    hair = _keep_connected_to(hair, cap & hair, min_area=max(16, int(0.002 * n * n)))
+    colour = _Model(_colour_index(crop_rgb, s.colour_bins), s.colour_bins, 3, s.colour_blur)
+    grey = cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2GRAY)
+    tex_idx = texture_index(grey, s.texture_bins, s.texture_sigma * n / 256)
+    texture = _Model(tex_idx, s.texture_bins, 2, 0.7)
+    # the prior fades out with the person probability between the floor and the threshold
+    fade = np.clip((person_p - s.person_floor) / (s.person_threshold - s.person_floor), 0.02, 1)
+    prior = np.where(face_out, s.face_prior, s.body_prior) * fade
+    log_prior = np.log(prior / (1.0 - prior))
+    skin = geometry.skin & valid
+    backdrop = valid & (person_p < 0.2)
+    clothes = person & (up < -s.clothes_below) & ~neck
+    colour.fit(seed, [skin, backdrop, clothes])
+    texture.fit(seed, [skin, backdrop, clothes])
+    logit = log_prior + colour.log_ratio(s.max_log_ratio)
+    logit += s.texture_weight * texture.log_ratio(s.max_log_ratio)
+    logit = cv2.GaussianBlur(logit, (0, 0), 0.8 * n / 256)
+    hair = allowed & (logit > 0)
+    return _finish(hair, seed & hair, person, geometry, n, person_p, {"colour_model": True})
+
+
+def _finish(hair, anchor, person, geometry, n, person_p, extra) -> HairMaskResult:
+    """Connected to the anchor, small holes filled, edge softened (σ ≈ N/512 px)."""
+    hair = _keep_connected_to(hair, anchor, min_area=max(16, int(0.002 * n * n)))
     hair = _fill_holes(hair, max_area=int(0.02 * geometry.height**2))
     soft = cv2.GaussianBlur(hair.astype(np.float32), (0, 0), max(0.6, n / 512))
     soft = np.where(person | hair, soft, 0.0).astype(np.float32)

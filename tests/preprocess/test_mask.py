@@ -89,6 +89,79 @@ def test_long_hair_over_the_shoulders_is_kept(astronaut, cache):
     assert np.median(np.abs(np.mod(ang, 180) - 90)) < 25
 
 
+def _hair_to_the_edge(rgb: np.ndarray, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """The astronaut with long hair painted on: two fans of strands (her own hair colours,
+    shaded 0.75–1.05) from the sides of her head over the shoulders and the chest, wider
+    than the old head box (1.3 face heights either side of the face axis) and down past
+    the bottom of the photo; and a lock from the hairline down over her right cheek.
+
+    returns : photo (512, 512, 3) uint8; painted, lock : (512, 512) bool, the regions of
+              the fans and of the lock (strands closed over 5 px)
+    """
+    rng = np.random.default_rng(seed)
+    img = rgb.copy()
+    colours = rgb[25:60, 190:260].reshape(-1, 3).astype(np.float32)
+    painted = np.zeros(rgb.shape[:2], np.uint8)
+    lock = np.zeros(rgb.shape[:2], np.uint8)
+    t = np.linspace(0, 1, 48)
+
+    def strand(xs: np.ndarray, ys: np.ndarray, region: np.ndarray, shade: float) -> None:
+        pts = np.round(np.stack([xs, ys], 1) * 16).astype(np.int32)
+        colour = np.clip(colours[rng.integers(len(colours))] * shade, 0, 255).tolist()
+        cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA, shift=4)
+        cv2.polylines(region, [pts], False, 1, 2, cv2.LINE_8, shift=4)
+
+    for x_top, x_bot in ((178, 105), (276, 345)):
+        for _ in range(1400):
+            u = rng.uniform(-1, 1)
+            x0, x1 = x_top + 18 * u, x_bot + 70 * u
+            y0, y1 = rng.uniform(85, 115), rng.uniform(470, 540)
+            xs = x0 + (x1 - x0) * t**1.3 + 5 * np.sin(7 * t + 3 * u)
+            strand(xs, y0 + (y1 - y0) * t, painted, rng.uniform(0.75, 1.05))
+    for _ in range(260):
+        u = rng.uniform(-1, 1)
+        xs = 192 + 6 * u - 10 * t + 3 * np.sin(5 * t + u)
+        strand(xs, 62 + t * rng.uniform(85, 100), lock, rng.uniform(0.85, 1.05))
+    k = np.ones((5, 5), np.uint8)
+    return (
+        img,
+        cv2.morphologyEx(painted, cv2.MORPH_CLOSE, k) > 0,
+        cv2.morphologyEx(lock, cv2.MORPH_CLOSE, k) > 0,
+    )
+
+
+def test_hair_down_to_the_frame_edge_and_over_the_face(astronaut, cache):
+    """No head box: the fans are kept down to the analysis frame's bottom edge and beyond
+    1.3 face heights from the face axis, and so is the lock over the cheek (the head-box
+    mask of before kept 57 % of the hair below the shoulders, 10 % of the wide part and
+    21 % of the lock)."""
+    photo, painted, lock = _hair_to_the_edge(astronaut)
+    result = preprocess(encode(photo), cache=cache)
+    m = result.hair_mask
+    h, w = m.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    centres = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1)
+    spec = face.apply_affine(result.pose.crop, centres).reshape(h, w, 2)
+    frame = (spec >= 0).all(2) & (spec < 256).all(2)  # the part of the photo the network sees
+    assert 380 < ys[frame].max() < 400  # the frame ends above the photo's bottom edge
+    below_shoulders = painted & frame & (ys > 260)
+    assert m[below_shoulders].mean() > 0.9
+    edge = painted & frame & (spec[..., 1] > 246)  # the frame's last 10 rows
+    assert m[edge].mean() > 0.9
+    wide = painted & frame & (np.abs(xs - 225) > 145)  # face axis x ≈ 225, height ≈ 107 px
+    assert wide.sum() > 300 and m[wide].mean() > 0.8
+    assert m[lock].mean() > 0.5
+    # what is left of the suit and the backdrop below the chin stays mostly clear (the
+    # helmet ring under the chin, dark and ringed, is the part taken: about 6 %)
+    near = cv2.dilate((painted | lock).astype(np.uint8), np.ones((11, 11), np.uint8)) > 0
+    clear = frame & (ys > 200) & ~near
+    assert m[clear].mean() < 0.1
+    assert not m[330:390, 20:40].any()  # the suit's sleeve outside the left fan
+    # the eyes and the mouth are never hair, even under the lock's tips
+    for x, y in [(205, 105), (245, 105), (222, 150)]:
+        assert not m[y, x], f"{(x, y)} taken for hair"
+
+
 def test_client_mask_takes_precedence(astronaut_png, cache):
     m = np.zeros((512, 512), np.uint8)
     m[20:140, 150:300] = 255
