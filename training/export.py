@@ -273,6 +273,7 @@ def export(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ckpt = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    chain = lineage(ckpt.get("config", {}).get("init"))  # before `out` (maybe the same) changes
     model = HairNet(ModelConfig(**ckpt["model_args"]))
     model.load_state_dict(ckpt["model"])
     model.eval()
@@ -339,9 +340,35 @@ def export(
         },
         "parity_fp32_max_abs": errors,
         "small_variant": small_err,
+        "lineage": chain,
     }
+    info["training"]["total_train_seconds"] = (ckpt.get("train_seconds") or 0) + sum(
+        c.get("train_seconds") or 0 for c in chain
+    )
+    info["training"]["total_images_seen"] = (ckpt.get("images_seen") or 0) + sum(
+        c.get("images_seen") or 0 for c in chain
+    )
     (out / "model.json").write_text(json.dumps(info, indent=2) + "\n")
     return info
+
+
+def lineage(init: str | None) -> list[dict]:
+    """The training chunks behind the model folder a run was initialised from (`--init`),
+    oldest first: every chunk's steps, images and seconds, so the total is known."""
+    if not init or not (Path(init) / "model.json").exists():
+        return []
+    prev = json.loads((Path(init) / "model.json").read_text())
+    t = prev.get("training", {})
+    chunk = {
+        "name": prev.get("name"),
+        "version": prev.get("version"),
+        "created": prev.get("created"),
+        "step": t.get("step"),
+        "images_seen": t.get("images_seen"),
+        "train_seconds": t.get("train_seconds"),
+        "data_dir": t.get("data_dir"),
+    }
+    return [*prev.get("lineage", []), chunk]
 
 
 def strand_decoder_hw(model: HairNet, folder: Path, hw: int) -> float:

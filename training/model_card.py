@@ -23,8 +23,15 @@ def _meta(folder: str | None) -> dict:
 
 
 def card(
-    model: Path, eval_dir: Path, train_data: str | None, test_data: str | None, notes: str = ""
+    model: Path,
+    eval_dir: Path,
+    train_data: str | None,
+    test_data: str | None,
+    notes: str = "",
+    extra: dict[str, Path] | None = None,
 ) -> str:
+    """The card's Markdown. extra : heading → folder of another evaluation (table2.md, and
+    fit.md when `--fit` ran) to add after the main one."""
     info = json.loads((model / "model.json").read_text())
     table = (eval_dir / "table2.md").read_text() if (eval_dir / "table2.md").exists() else ""
     result = json.loads((eval_dir / "table2.json").read_text()) if table else {}
@@ -87,6 +94,7 @@ def card(
         f"{test_meta.get('recipe', {}).get('views')} views, never seen in training |",
         f"| steps | {tr.get('step')} ({tr.get('images_seen')} images seen) |",
         f"| wall time | {hours:.2f} h of training |",
+        f"| started from | {_lineage(info)} |",
         "| hardware | 2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch 2.13 CPU, shared with "
         "the data generator |",
         f"| best validation position error | {tr.get('best_val_pos_err_m')} (mean distance, m) |",
@@ -103,9 +111,30 @@ def card(
         ratio,
         "",
     ]
+    if (eval_dir / "fit.md").exists():
+        lines += ["### With the fitting stage", "", (eval_dir / "fit.md").read_text(), ""]
+    for heading, folder in (extra or {}).items():
+        for name in ("table2.md", "fit.md"):
+            if (folder / name).exists():
+                lines += [f"### {heading}" + (" (fitting)" if name == "fit.md" else ""), ""]
+                lines += [(folder / name).read_text(), ""]
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def _lineage(info: dict) -> str:
+    chain = info.get("lineage") or []
+    if not chain:
+        return "random weights"
+    parts = [
+        f"{c.get('name')} {c.get('version')} ({c.get('step')} steps, "
+        f"{(c.get('train_seconds') or 0) / 3600:.2f} h, `{c.get('data_dir')}`)"
+        for c in chain
+    ]
+    tr = info.get("training", {})
+    total = (tr.get("total_train_seconds") or 0) / 3600
+    return " → ".join(parts) + f"; in all {total:.2f} h, {tr.get('total_images_seen')} images seen"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,9 +144,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-data", help="training shard folder (for its meta.json)")
     p.add_argument("--test-data", help="test shard folder (for its meta.json)")
     p.add_argument("--notes", help="a Markdown file appended as Notes")
+    p.add_argument("--extra-eval", action="append", default=[], metavar="HEADING=DIR",
+                   help="another evaluation folder to add under its own heading")  # fmt: skip
     a = p.parse_args(argv)
     notes = Path(a.notes).read_text() if a.notes else ""
-    text = card(Path(a.model), Path(a.eval), a.train_data, a.test_data, notes)
+    extra = {}
+    for item in a.extra_eval:
+        heading, sep, folder = item.partition("=")
+        if not sep:
+            p.error(f"--extra-eval wants HEADING=DIR, got {item!r}")
+        extra[heading] = Path(folder)
+    text = card(Path(a.model), Path(a.eval), a.train_data, a.test_data, notes, extra)
     (Path(a.model) / "MODEL_CARD.md").write_text(text)
     print(f"wrote {Path(a.model) / 'MODEL_CARD.md'}")
     return 0

@@ -177,6 +177,12 @@ def test_init_starts_training_from_the_shipped_weights(exported, shards, tmp_pat
     after = torch.load(tmp_path / "ckpt-latest.pt", weights_only=False)["model"]
     for k, v in start.items():  # one step at a vanishing lr: still the shipped weights
         torch.testing.assert_close(after[k], v, rtol=0, atol=1e-5, msg=k)
+    # the export records where the run started: the chunk behind the init model, and totals
+    before = json.loads((folder / "model.json").read_text())["training"]
+    info = export(tmp_path / "ckpt-latest.pt", tmp_path / "next", dynamo=False)
+    (chunk,) = info["lineage"]
+    assert chunk["step"] == before["step"] and chunk["images_seen"] == before["images_seen"]
+    assert info["training"]["total_images_seen"] == before["images_seen"] + 2
 
 
 def test_init_refuses_another_network(exported, shards, tmp_path):
