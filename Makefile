@@ -7,6 +7,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 HOST   ?= 127.0.0.1
 PORT   ?= 8000
+VERSION ?= 0.0.0-dev
 
 # glibc: serve the 30–50 MB buffers of a 30K-strand answer from the heap and keep them,
 # instead of mapping and page-faulting them anew for every request (README, Settings)
@@ -62,22 +63,28 @@ pytest:
 openapi: setup
 	$(PY) -m service.openapi > openapi.yaml
 
-data: setup-dev   # the training set and the fixed test split (hours on 2 cores)
-	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --out data/test
-	$(PY) -m training.synth --count 10000 --views 4 --seed 1 --out data/train
+data: setup-dev   # generator v2: the fixed test splits (clean, photo-made) and the training set
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --out data/test-v2
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --photo-fraction 1 \
+	    --out data/test-v2-photo
+	$(PY) -m training.synth --count 10000 --views 4 --seed 2 --out data/train-v2
 
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
-train: setup-dev
-	$(PY) -m training.train --config configs/cpu-half.json
+train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
+	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1
 
-export: setup-dev
+export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
+	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
 	$(PY) -m training.export --checkpoint runs/cpu-half/ckpt-best.pt --out models/hairnet-v1 \
-	    --calib-data data/train
+	    --calib-data data/train-v2 --version $(VERSION)
 
 evaluate: setup-dev
-	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test --train-data data/train
+	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2 \
+	    --train-data data/train-v2 --ablation previous=runs/previous --fit
+	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2-photo \
+	    --train-data data/train-v2 --ablation previous=runs/previous --out runs/eval/photo
 
 bench: setup-dev
 	$(PY) -m bench.synth
