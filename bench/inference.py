@@ -8,7 +8,7 @@ on the same weights, 2 threads, medians.
 Without --model the weights are exported to a temporary folder first (fp32 graphs, and
 int8 QDQ calibrated on image-like fakes: timing only; the small variant's accuracy is
 export's business). onnxruntime sessions run with `session.intra_op.allow_spinning = 0`:
-with chained sessions a spinning pool steals the cores from the next graph (NOTES: 2×).
+with chained sessions a spinning pool steals the cores from the next graph (docs/SPEC.md §10: 2×).
 
 Rows: image → features (encoder + decoder) at batch 1 and 8, and the strand decoder on
 features already upsampled to 32² (1K strands), 96² (9K) and 173² (30K), batch 1 and 8.

@@ -14,7 +14,7 @@ writes
                          dataset images) when --calib-data is given, else fp16 weights
 
 The fp32 graphs must match PyTorch within 1e-4 (max abs, metres); export fails otherwise.
-Static QDQ int8 ran 2.4–3× faster than fp32 in onnxruntime on 2 CPU threads (NOTES.md);
+Static QDQ int8 ran 2.4–3× faster than fp32 in onnxruntime on 2 CPU threads (docs/SPEC.md §10);
 dynamic int8 (ConvInteger) was 4–7× slower, fp16 runs at fp32 speed at half the size.
 By default the last 1×1 conv of each strand-decoder branch stays fp32, so positions are
 not rounded to an 8-bit grid of a ±0.5 m range (≈ 4 mm steps).
@@ -91,7 +91,7 @@ def session(path: Path, threads: int = 2):
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
-    # chained sessions: a spinning pool steals the cores from the next graph (NOTES: 2×)
+    # chained sessions: a spinning pool steals the cores from the next graph (docs/SPEC.md §10: 2×)
     opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 

@@ -34,7 +34,7 @@ The run directory `out_dir` gets:
     ckpt-latest.pt   every ckpt_interval steps and at the end (time budget, SIGTERM, max_steps)
     ckpt-best.pt     the lowest validation position error so far
 
-Speed (NOTES.md, 2 threads, forward + backward + Adam, batch 32): paper size 4 img/s fp32,
+Speed (docs/SPEC.md §10, 2 threads, forward + backward + Adam, batch 32): paper size 4 img/s fp32,
 26–28 img/s with channels_last + bf16; half width at 128 px 16 img/s fp32, 64–80 img/s.
 """
 

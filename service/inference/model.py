@@ -7,7 +7,7 @@ in `model.json` where one is given, loadable, with the contracted input and outp
 and raises `ModelLoadError` naming the file, so that a broken deployment fails at start-up
 instead of on the first request.
 
-Thread settings follow ../shared/NOTES.md: `session.intra_op.allow_spinning = 0` halves
+Thread settings follow docs/SPEC.md §10: `session.intra_op.allow_spinning = 0` halves
 the time of the chained sessions on 2 cores (spinning threads of one session steal the
 cores the next one needs).
 

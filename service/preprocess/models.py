@@ -4,7 +4,7 @@ The default models are the MediaPipe conversions shipped in `models/third_party/
 (see its NOTICE and `tools/convert_mediapipe/convert.py`); nothing is downloaded. The face
 parsing model is optional and named by the settings (`mask.FaceParsingModel`).
 
-Session options follow NOTES.md: a fixed intra-op thread count, no inter-op parallelism and
+Session options follow docs/SPEC.md §10: a fixed intra-op thread count, no inter-op parallelism and
 no spinning (spinning threads steal the other sessions' cores when sessions are chained).
 """
 

@@ -2,7 +2,7 @@
 
 This is a one-off tool: its outputs are committed under `models/third_party/mediapipe/` and
 the service never runs it. It needs its own environment, because mediapipe 0.10.14 pins
-numpy<2 and protobuf<5 (NOTES.md):
+numpy<2 and protobuf<5 (docs/SPEC.md §10):
 
     python3 -m venv /work/venvs/convert
     /work/venvs/convert/bin/pip install "mediapipe==0.10.14" "numpy<2" "protobuf<5" \
