@@ -5,10 +5,12 @@
 //   node tests/web/drive.mjs CONFIG.json
 //
 // CONFIG: { base_url, portraits: [path, path], no_face: path (optional),
-//           orientation_input: bool, out_dir, screenshot, chromium, timeout_ms }
+//           orientation_input: bool, out_dir, screenshot, mask_screenshot, chromium,
+//           timeout_ms }
 // Writes into out_dir: empty.png, hair.png, bust-only.png, blend-0.png, blend-1.png,
 // blend-half.png (canvas pixels, read with toDataURL right after a render), the files
-// of the four download buttons (download-FORMAT-NAME), and
+// of the four download buttons (download-FORMAT-NAME), the body of the reconstruction
+// request that carried the painted mask (sent-mask-request.bin, multipart), and
 // result.json (what the page showed, console errors). Exits non-zero on a failed step,
 // with the step's name in result.json.
 
@@ -97,6 +99,20 @@ async function setSlider(page, selector, value) {
   }, [selector, value]);
   await waitForFrame(page, before);
   await failIfError(page);
+}
+
+// Drag the mask brush along photo-px points (the canvas is scaled by CSS: map them).
+async function brushStroke(page, points) {
+  const box = await page.evaluate(() => {
+    const c = document.querySelector('#mask-canvas');
+    const r = c.getBoundingClientRect();
+    return { left: r.left, top: r.top, sx: r.width / c.width, sy: r.height / c.height };
+  });
+  const screen = points.map(([x, y]) => [box.left + x * box.sx, box.top + y * box.sy]);
+  await page.mouse.move(...screen[0]);
+  await page.mouse.down();
+  for (const p of screen.slice(1)) await page.mouse.move(...p, { steps: 8 });
+  await page.mouse.up();
 }
 
 async function main() {
@@ -200,6 +216,74 @@ async function main() {
 
     step = 'download-blend'; // POST /interpolate with the blend's weights
     result.downloads.push(await download(page, 'hair'), await download(page, 'usd'));
+    result.steps.push(step);
+
+    step = 'over-photo'; // the toggle beside the 3D view: the strands over the photo
+    await page.waitForSelector('#over-photo:not([disabled])', { timeout: TIMEOUT });
+    await page.check('#over-photo');
+    await page.waitForSelector('#photo-view:not([hidden])', { timeout: 5000 });
+    result.over_photo = await page.evaluate(() => {
+      const img = document.querySelector('#photo-view-img');
+      return { key: img.dataset.key, width: img.naturalWidth, height: img.naturalHeight, keys: Object.keys(window.hairnet.state.debugImages) };
+    });
+    await page.uncheck('#over-photo');
+    await page.waitForSelector('#photo-view[hidden]', { state: 'attached', timeout: 5000 });
+    result.steps.push(step);
+
+    step = 'mask-editor'; // on the second portrait: automatic mask, clear, paint, erase, undo
+    await page.waitForSelector('#mask-editor:not([hidden])', { timeout: 5000 });
+    await page.click('#mask-auto');
+    await page.waitForFunction(() => window.hairnet.maskEditor.edits > 0, null, { timeout: TIMEOUT });
+    const ed = () => page.evaluate(() => {
+      const m = window.hairnet.maskEditor;
+      return { width: m.width, height: m.height, pixels: m.hairPixels(), brush_px: m.brushPx(), undo: m.undoStack.length };
+    });
+    result.mask_auto = await ed();
+    if (cfg.mask_screenshot) { // the automatic mask, as a user first sees it
+      mkdirSync(dirname(cfg.mask_screenshot), { recursive: true });
+      await page.locator('#mask-editor').screenshot({ path: cfg.mask_screenshot });
+    }
+    await page.click('#mask-clear-all');
+    result.mask_cleared = await ed();
+    await page.evaluate(() => { // the slider, as a user moves it
+      const el = document.querySelector('#mask-brush');
+      el.value = '30';
+      el.dispatchEvent(new Event('input', { bubbles: true }));
+    });
+    const { width: w, height: h } = result.mask_cleared;
+    const A = [[0.25 * w, 0.5 * h], [0.5 * w, 0.5 * h], [0.75 * w, 0.5 * h]]; // painted
+    const E = [[0.5 * w, 0.5 * h]]; // erased: one dab on A's middle
+    const B = [[0.4 * w, 0.15 * h], [0.4 * w, 0.3 * h]]; // painted, then undone
+    await brushStroke(page, A);
+    await page.click('label[for="mm-erase"]');
+    await brushStroke(page, E);
+    await page.click('label[for="mm-add"]');
+    await brushStroke(page, B);
+    result.mask_with_b = await ed();
+    await page.focus('#mask-canvas');
+    await page.keyboard.press('Control+z'); // undo B, from the keyboard
+    result.mask_painted = await ed();
+    result.mask_strokes = { A, E, B };
+    result.mask_use = await page.isChecked('#mask-use');
+    let sent = null;
+    await page.route('**/reconstruct', async (route) => {
+      const req = route.request();
+      if (!sent) {
+        sent = req.postDataBuffer();
+        result.sent_content_type = req.headers()['content-type'];
+        writeFileSync(join(out, 'sent-mask-request.bin'), sent);
+      }
+      await route.continue();
+    });
+    const vm = await frameVersion(page);
+    await page.click('#mask-run');
+    await Promise.race([
+      waitForFrame(page, vm),
+      page.waitForSelector('#error:not([hidden])', { timeout: TIMEOUT }).then(() => failIfError(page)),
+    ]);
+    await failIfError(page);
+    await page.unroute('**/reconstruct');
+    if (!sent) throw new Error('"Run again with this mask" sent no request');
     result.steps.push(step);
 
     step = 'screenshot';

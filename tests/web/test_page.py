@@ -12,11 +12,17 @@ module checks them:
 - the preprocessing image shows up, and the page logs no JavaScript error;
 - errors read in plain words: a photo without a face (the real service), a file too large
   and a busy service (answers the driver simulates), the last one retried by itself;
-- the GLB, .data, .hair and USD download buttons give files the project's readers load.
+- the GLB, .data, .hair and USD download buttons give files the project's readers load;
+- the "Strands over the photo" toggle shows a debug PNG of the photo's size (the fitted
+  strands where the service draws them, else its pose overlay);
+- the mask editor: the automatic mask loads, Clear empties it, a painted stroke, an erased
+  dab and an undone stroke give exactly the mask sent as the `mask` field of "Run again"
+  (the request body intercepted in the page, the PNG decoded here).
 
-It writes a screenshot of the page to docs/web-client.png (HAIRNET_WEB_SCREENSHOT
-overrides the path). The model is HAIRNET_MODEL_DIR, else models/hairnet-v1 when it
-exists, else the tiny dev model (`service.inference.devmodel`).
+Screenshots of the page and of the mask editor go to a temporary folder; with
+HAIRNET_WEB_SCREENSHOTS=docs they go to docs/web-client.png and docs/web-mask-editor.png
+(the tracked pictures are only rewritten when asked). The model is HAIRNET_MODEL_DIR,
+else models/hairnet-v1 when it exists, else the tiny dev model (`service.inference.devmodel`).
 
 Skips (with the reason) when Chromium, node or web/node_modules is missing. Setup:
 `apt-get install -y chromium && npm --prefix web ci`.
@@ -42,7 +48,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 WEB = ROOT / "web"
 CHROMIUM = os.environ.get("HAIRNET_CHROMIUM", "/usr/bin/chromium")
-SCREENSHOT = Path(os.environ.get("HAIRNET_WEB_SCREENSHOT", ROOT / "docs" / "web-client.png"))
+SHOTS = os.environ.get("HAIRNET_WEB_SCREENSHOTS")  # a folder, relative to the repository
 
 # a pixel "differs" when one of its RGBA channels moves by more than this (0–255): above
 # the jitter of anti-aliased lines, below any real change of the picture
@@ -247,13 +253,15 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     assert status == 200 and b'<script type="importmap">' in html, "the page is not served at /"
 
     out = tmp / "drive"
+    shots = (ROOT / SHOTS) if SHOTS else tmp / "shots"
     cfg = {
         "base_url": base + "/",
         "portraits": [str(p) for p in portraits],
         "no_face": str(no_face),
         "orientation_input": False,
         "out_dir": str(out),
-        "screenshot": str(SCREENSHOT),
+        "screenshot": str(shots / "web-client.png"),
+        "mask_screenshot": str(shots / "web-mask-editor.png"),
         "chromium": CHROMIUM,
         "timeout_ms": 180_000,
     }
@@ -324,4 +332,66 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     data = np.asarray(usc_data.loads(next(out.glob("download-data-*")).read_bytes()))
     assert np.allclose(first, data, atol=1e-5), "the .data download is not the hairstyle on screen"
 
-    assert SCREENSHOT.exists() and SCREENSHOT.stat().st_size > 10_000
+    assert (shots / "web-client.png").stat().st_size > 10_000
+    assert (shots / "web-mask-editor.png").stat().st_size > 5_000
+
+    # strands over the photo: a picture of the photo's own size (Grace Hopper, 512×600)
+    over = result["over_photo"]
+    assert over["key"] in ("strands_over_photo", "strands_over_input", "overlay"), over
+    if "strands_over_photo" in over["keys"]:
+        assert over["key"] == "strands_over_photo"
+    assert (over["width"], over["height"]) == (512, 600), over
+
+    _check_sent_mask(out, result)
+
+
+def _multipart_file(body: bytes, content_type: str, name: str) -> bytes:
+    """The bytes of the form part `name` of a multipart/form-data body."""
+    boundary = content_type.split("boundary=", 1)[1].strip().strip('"').encode()
+    for part in body.split(b"--" + boundary):
+        head, _, data = part.partition(b"\r\n\r\n")
+        if f'name="{name}"'.encode() in head:
+            return data[:-2] if data.endswith(b"\r\n") else data
+    raise AssertionError(f"no form part {name!r} in the request")
+
+
+def _check_sent_mask(out: Path, result: dict) -> None:
+    """The mask sent by "Run again" is what the driver painted (photo px): stroke A at half
+    height from 25 % to 75 % of the width, an erased dab on A's middle, stroke B painted and
+    undone; the automatic mask had loaded and Clear had emptied it first."""
+    import cv2
+
+    w, h = result["mask_cleared"]["width"], result["mask_cleared"]["height"]
+    assert (w, h) == (512, 600)
+    assert result["mask_auto"]["pixels"] > 2000, "the automatic mask did not load"
+    assert result["mask_cleared"]["pixels"] == 0
+    assert result["mask_with_b"]["pixels"] > result["mask_painted"]["pixels"], "undo did nothing"
+    assert result["mask_use"] is True, "painting did not switch 'Send this mask' on"
+    body = (out / "sent-mask-request.bin").read_bytes()
+    png = _multipart_file(body, result["sent_content_type"], "mask")
+    assert png.startswith(b"\x89PNG"), "the mask is not sent as a PNG"
+    sent = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert sent.shape[:2] == (h, w), f"the mask is {sent.shape}, the photo {h}×{w}"
+    grey = sent if sent.ndim == 2 else sent[..., 0]
+    assert set(np.unique(grey)) <= {0, 255}, "the mask is not black and white"
+    hair = grey == 255
+    assert int(hair.sum()) == result["mask_painted"]["pixels"]  # what the editor showed
+
+    d = result["mask_painted"]["brush_px"]  # brush diameter, photo px
+    (ax0, ay), _, (ax1, _) = result["mask_strokes"]["A"]
+    (ex, ey) = result["mask_strokes"]["E"][0]
+    (bx, by0), (_, by1) = result["mask_strokes"]["B"]
+    ys, xs = np.mgrid[0:h, 0:w] + 0.5
+    # distance of every pixel centre to segment A and to the dab E
+    t = np.clip((xs - ax0) / (ax1 - ax0), 0, 1)
+    dist_a = np.hypot(xs - (ax0 + t * (ax1 - ax0)), ys - ay)
+    dist_e = np.hypot(xs - ex, ys - ey)
+    expected = (dist_a <= d / 2) & (dist_e > d / 2)
+    core = (dist_a <= d / 2 - 1.5) & (dist_e > d / 2 + 1.5)  # away from anti-aliased edges
+    clear = (dist_a > d / 2 + 1.5) | (dist_e < d / 2 - 1.5)
+    assert hair[core].all(), "the painted stroke is not all in the sent mask"
+    assert not hair[clear].any(), (
+        "the sent mask has hair where nothing was painted or it was erased"
+    )
+    assert abs(int(hair.sum()) - int(expected.sum())) < 0.05 * expected.sum()
+    assert not hair[int(by0) : int(by1), int(bx)].any(), "the undone stroke was sent"

@@ -8,8 +8,16 @@
 // orientation image" on, a second, tiny JSON request (strands=1, debug=true) fetches the
 // preprocessing images after the 3D view is up. Blending sends the stored latents to
 // POST /interpolate (format=glb), one request in flight, always for the latest slider value.
+//
+// After each reconstruction a second JSON request (debug=true, at least 1,000 strands, so
+// the pictures show hair) fetches the debug PNGs: the preprocessing images, and the answer's
+// strands drawn over the photo for the "Strands over the photo" toggle (the service's
+// `strands_over_photo`, else `strands_over_input`, else its older `overlay`). The mask editor
+// (mask-editor.js) starts from the automatic mask (debug PNG `mask`) or from nothing; with
+// "Send this mask" on, the painted mask goes as the `mask` file of the next reconstruction.
 
 import { Api, ApiError, parseLatentHeader, parseServerTiming } from './api.js';
+import { MaskEditor } from './mask-editor.js';
 import { Viewer, webglAvailable } from './viewer.js';
 
 const $ = (sel) => document.querySelector(sel);
@@ -47,9 +55,20 @@ const state = {
   selected: [], // tray ids, in slot order
   nextId: 1,
   blend: { inFlight: false, dirty: false, controller: null },
+  debugImages: null, // name → base64 PNG, of the last reconstruction
+  debugFor: null, // the File those images were made from
+  debugToken: 0, // newer debug requests win
+  autoMask: null, // { image: File, b64 }: the automatic mask of a photo (asked without a mask)
 };
 
 let viewer = null;
+let maskEditor = null;
+
+// The debug request's strand count: at least 1,000 so that the strands over the photo show
+// hair, at most 9,000 (a 30K JSON answer is about 75 MB of text, only for pictures).
+const debugStrands = (n) => Math.max(1000, Math.min(n, 9000));
+// what the "Strands over the photo" toggle shows, best first
+const OVER_PHOTO = ['strands_over_photo', 'strands_over_input', 'overlay'];
 
 // ─────────────────────────────────────────────────────────────── helpers
 const fmtMs = (ms) => (ms >= 1000 ? `${(ms / 1000).toFixed(2)} s` : `${ms < 10 ? ms.toFixed(1) : Math.round(ms)} ms`);
@@ -143,6 +162,9 @@ function setImage(file) {
   $('#drop-sub').textContent = 'Drop or click to pick another';
   $('#image-name').textContent = `${file.name} · ${fmtBytes(file.size)}`;
   $('#go').disabled = state.busy;
+  state.debugFor = null; // the strands over the photo and the automatic mask are of another photo
+  updateOverPhoto();
+  openMaskEditor(file);
 }
 
 function setupInputs() {
@@ -172,6 +194,10 @@ function setupInputs() {
   mask.addEventListener('change', () => {
     state.mask = mask.files[0] || null;
     $('#mask-clear').hidden = !state.mask;
+    if (state.mask) { // a chosen file is what goes, until the user paints again
+      $('#mask-use').checked = false;
+      $('#mask-status').textContent = `The file ${state.mask.name} is sent as the mask.`;
+    }
   });
   $('#mask-clear').addEventListener('click', () => {
     mask.value = '';
@@ -325,6 +351,7 @@ function busy(on) {
   $('#go').setAttribute('aria-busy', String(on));
   $('#go .label').textContent = on ? 'Reconstructing…' : 'Reconstruct';
   $('#viewer-busy').hidden = !on;
+  $('#mask-run').disabled = on || !maskEditor?.photo;
 }
 
 async function reconstruct(attempt = 0) {
@@ -332,9 +359,10 @@ async function reconstruct(attempt = 0) {
   showError(null);
   busy(true);
   progress.start();
+  const painted = maskEditor && $('#mask-use').checked && !$('#orientation-input').checked;
   const request = {
     image: state.image,
-    mask: state.mask,
+    mask: painted ? await maskEditor.toFile() : state.mask,
     strands: strandsChoice(),
     refine: $('#refine').checked,
     input: $('#orientation-input').checked ? 'orientation' : 'photo',
@@ -376,19 +404,153 @@ async function reconstruct(attempt = 0) {
   }
   busy(false);
   setBodyState('ready');
-  if ($('#debug').checked) loadDebugImages(request);
+  loadDebugImages(request);
 }
 
 async function loadDebugImages(request) {
+  const token = ++state.debugToken;
   const caption = $('#debug-caption');
-  caption.textContent = 'Loading the preprocessing images…';
+  const show = $('#debug').checked;
+  if (show) caption.textContent = 'Loading the preprocessing images…';
+  $('#over-photo-status').textContent = 'Drawing the strands over the photo…';
   try {
-    const { data } = await api.reconstruct({ ...request, strands: 1, refine: false, format: 'json', debug: true });
+    const { data } = await api.reconstruct({
+      ...request, strands: debugStrands(request.strands), format: 'json', debug: true,
+    });
+    if (token !== state.debugToken) return; // a newer reconstruction asked meanwhile
     state.debugImages = Object.fromEntries(Object.entries(data.debug || {}).filter(([, v]) => v));
-    renderTabs();
+    state.debugFor = request.image;
+    if (!request.mask && request.input === 'photo' && state.debugImages.mask) {
+      state.autoMask = { image: request.image, b64: state.debugImages.mask };
+    }
+    if (show) renderTabs();
+    updateOverPhoto();
   } catch (e) {
-    caption.textContent = e instanceof ApiError ? `No preprocessing images: ${e.plain.body}` : 'No preprocessing images.';
+    if (token !== state.debugToken) return;
+    if (show) caption.textContent = e instanceof ApiError ? `No preprocessing images: ${e.plain.body}` : 'No preprocessing images.';
+    $('#over-photo-status').textContent = 'No strands over the photo';
   }
+}
+
+// ─────────────────────────────────────────────────────────────── strands over the photo
+function overPhotoKey() {
+  if (!state.debugImages || state.debugFor !== state.image) return null;
+  return OVER_PHOTO.find((k) => state.debugImages[k]) || null;
+}
+
+function updateOverPhoto() {
+  const toggle = $('#over-photo');
+  const key = overPhotoKey();
+  toggle.disabled = !key;
+  if (!key) toggle.checked = false;
+  const status = $('#over-photo-status');
+  if (key === 'overlay') status.textContent = '(this server sends only the pose overlay)';
+  else if (!key && !state.debugToken) status.textContent = '';
+  else if (key) status.textContent = '';
+  const view = $('#photo-view');
+  view.hidden = !(key && toggle.checked);
+  if (view.hidden) return;
+  const img = $('#photo-view-img');
+  img.src = `data:image/png;base64,${state.debugImages[key]}`;
+  img.dataset.key = key;
+  const what = {
+    strands_over_photo: 'The strands of the answer drawn over the photo, as the estimated camera sees them.',
+    strands_over_input: 'The strands of the answer drawn over the network\'s input view.',
+    overlay: 'Face landmarks, head pose and the fitted bust over the photo (this server draws no strands).',
+  }[key];
+  img.alt = what;
+  $('#photo-view-caption').textContent = what;
+}
+
+// ─────────────────────────────────────────────────────────────── mask editor
+function b64Blob(b64, type = 'image/png') {
+  const bin = atob(b64);
+  const bytes = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  return new Blob([bytes], { type });
+}
+
+async function openMaskEditor(file) {
+  if (!maskEditor) return;
+  $('#mask-editor').hidden = false;
+  $('#mask-use').checked = false;
+  $('#mask-status').textContent = '';
+  try {
+    await maskEditor.setPhoto(file);
+  } catch {
+    $('#mask-status').textContent = 'This browser cannot open the photo for painting.';
+  }
+  $('#mask-auto').disabled = false;
+}
+
+function maskChanged(ed) {
+  $('#mask-undo').disabled = ed.undoStack.length === 0;
+  $('#mask-clear-all').disabled = !ed.photo;
+  $('#mask-use').disabled = !ed.photo;
+  $('#mask-run').disabled = !ed.photo || state.busy;
+  if (ed.edits > 0 && ed.photo) $('#mask-use').checked = true; // painting means: use it
+  const n = ed.photo ? ed.hairPixels() : 0;
+  if (ed.photo) {
+    const pct = (100 * n) / (ed.width * ed.height);
+    $('#mask-status').textContent = n ? `${pct < 1 ? pct.toFixed(2) : pct.toFixed(1)} % of the photo is hair` : 'The mask is empty: paint the hair';
+  }
+}
+
+async function startFromAutomaticMask() {
+  const status = $('#mask-status');
+  const image = state.image;
+  let b64 = state.autoMask?.image === image ? state.autoMask.b64 : null;
+  if (!b64) {
+    status.textContent = 'Finding the hair…';
+    $('#mask-auto').disabled = true;
+    try {
+      const { data } = await api.reconstruct({ image, strands: 1, refine: false, format: 'json', debug: true });
+      b64 = data.debug?.mask;
+      if (b64) state.autoMask = { image, b64 };
+    } catch (e) {
+      status.textContent = e instanceof ApiError ? `No automatic mask: ${e.plain.title}` : 'No automatic mask.';
+      return;
+    } finally {
+      $('#mask-auto').disabled = false;
+    }
+  }
+  if (state.image !== image) return; // another photo was chosen meanwhile
+  if (!b64) { status.textContent = 'The service sent no mask.'; return; }
+  await maskEditor.load(b64Blob(b64));
+}
+
+function setupMaskEditor() {
+  maskEditor = new MaskEditor($('#mask-canvas'), { onChange: maskChanged });
+  const brush = $('#mask-brush');
+  const setBrush = (v) => {
+    brush.value = String(Math.min(Number(brush.max), Math.max(Number(brush.min), v)));
+    maskEditor.brush = Number(brush.value);
+    $('#mask-brush-out').textContent = `${brush.value} px`;
+    maskEditor.render();
+  };
+  brush.addEventListener('input', () => setBrush(Number(brush.value)));
+  const setMode = (m) => {
+    maskEditor.mode = m;
+    $(m === 'erase' ? '#mm-erase' : '#mm-add').checked = true;
+    maskEditor.render();
+  };
+  for (const r of document.querySelectorAll('input[name="mask-mode"]')) {
+    r.addEventListener('change', () => setMode(r.value));
+  }
+  $('#mask-undo').addEventListener('click', () => maskEditor.undo());
+  $('#mask-clear-all').addEventListener('click', () => maskEditor.clear());
+  $('#mask-auto').addEventListener('click', startFromAutomaticMask);
+  $('#mask-run').addEventListener('click', () => {
+    $('#mask-use').checked = true;
+    reconstruct();
+  });
+  $('#mask-canvas').addEventListener('keydown', (e) => {
+    if ((e.ctrlKey || e.metaKey) && e.key.toLowerCase() === 'z') { e.preventDefault(); maskEditor.undo(); }
+    else if (e.key === 'e' || e.key === 'E') { e.preventDefault(); setMode(maskEditor.mode === 'erase' ? 'add' : 'erase'); }
+    else if (e.key === '[') { e.preventDefault(); setBrush(maskEditor.brush - 4); }
+    else if (e.key === ']') { e.preventDefault(); setBrush(maskEditor.brush + 4); }
+  });
+  $('#mask-canvas').addEventListener('pointerleave', () => { maskEditor.cursor = null; maskEditor.render(); });
 }
 
 // The service's debug PNGs, in the order worth looking at; unknown ones follow.
@@ -669,6 +831,7 @@ function setupViewControls() {
   $('#show-bust').addEventListener('change', (e) => viewer.setBust(e.target.checked));
   $('#spin').addEventListener('change', (e) => viewer.setSpin(e.target.checked));
   $('#reset-view').addEventListener('click', () => viewer.resetView());
+  $('#over-photo').addEventListener('change', updateOverPhoto);
   for (const b of document.querySelectorAll('.downloads button')) {
     b.addEventListener('click', () => download(b.dataset.format));
   }
@@ -680,6 +843,7 @@ function main() {
   setBodyState('idle');
   setupInputs();
   setupBlend();
+  setupMaskEditor();
   if (!webglAvailable()) {
     $('#viewer-empty').innerHTML = '<p>This browser cannot show 3D (WebGL 2 is off or missing).</p><p class="help">Downloads still work.</p>';
     setBodyState('no-webgl');
@@ -689,7 +853,7 @@ function main() {
   }
   watchService();
   // for tests and debugging in the console
-  window.hairnet = { state, api, get viewer() { return viewer; } };
+  window.hairnet = { state, api, get viewer() { return viewer; }, get maskEditor() { return maskEditor; } };
 }
 
 main();
