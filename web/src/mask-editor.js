@@ -6,9 +6,11 @@
 // the mask (painted opaque in the tint colour, erased with destination-out), so the view
 // is the photo with that canvas drawn over it half-transparent. Brush strokes are
 // anti-aliased; the export keeps a pixel as hair when its alpha is at least half.
-// Undo keeps the mask as it was before each stroke, clear or load (up to UNDO_LIMIT).
+// Undo keeps the mask as it was before each stroke, clear or load: up to UNDO_LIMIT steps
+// and UNDO_BYTES of snapshots (a 12-megapixel photo's mask is 48 MB of RGBA: 5 steps).
 
 const UNDO_LIMIT = 12;
+const UNDO_BYTES = 256 * 2 ** 20;
 const TINT = [40, 220, 90]; // the painted hair on screen
 
 export class MaskEditor {
@@ -62,7 +64,8 @@ export class MaskEditor {
   pushUndo() {
     if (!this.photo) return;
     this.undoStack.push(this.mctx.getImageData(0, 0, this.width, this.height));
-    if (this.undoStack.length > UNDO_LIMIT) this.undoStack.shift();
+    const steps = Math.max(2, Math.min(UNDO_LIMIT, Math.floor(UNDO_BYTES / (4 * this.width * this.height))));
+    while (this.undoStack.length > steps) this.undoStack.shift();
   }
 
   undo() {
