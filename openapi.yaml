@@ -183,6 +183,11 @@ paths:
                 refine:
                   type: boolean
                   default: true
+                fit:
+                  type: boolean
+                  description: Frames that are one image's own hairstyle (its weight 1) are fitted to
+                    that image in its view (docs/SERVICE.md, Fitting).
+                  default: true
                 bust:
                   type: boolean
                   default: false
@@ -353,6 +358,20 @@ components:
           title: Bust
           description: Add the bust mesh (glb, usd).
           default: false
+        fit:
+          type: boolean
+          title: Fit
+          description: Fit the visible strands to the input's hair region and direction field in its view
+            (docs/SERVICE.md, Fitting).
+          default: true
+        view:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: View
+          description: 'With input=orientation: the SPEC §4 view it was seen from, a JSON object {"rx",
+            "ry", "rz" (degrees), "tx", "ty", "tz" (metres)} or six comma-separated numbers in that order;
+            without it the view is estimated from the label channel. Photos use their estimated head pose.'
       type: object
       required:
       - image
@@ -387,6 +406,18 @@ components:
           - type: 'null'
           title: Strands
           description: Orientation glyphs over the head crop.
+        strands_over_input:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Strands Over Input
+          description: The answer's strands drawn in the view over the input's colours.
+        strands_over_photo:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Strands Over Photo
+          description: The answer's strands drawn in the view over the photo's crop.
       type: object
       required:
       - orientation
@@ -623,6 +654,15 @@ components:
           type: array
           title: Strands
           description: Strands, root first, [x, y, z] in metres, SPEC frame (y up, face +z).
+        fit:
+          type: boolean
+          title: Fit
+          description: Whether the strands were fitted to the input.
+        view:
+          anyOf:
+          - $ref: '#/components/schemas/ViewUsed'
+          - type: 'null'
+          description: The view used (also the `X-View` header); null without fit/debug.
         debug:
           anyOf:
           - $ref: '#/components/schemas/DebugImages'
@@ -637,8 +677,55 @@ components:
       - timings
       - latent
       - strands
+      - fit
       title: ReconstructResponse
       description: '`POST /reconstruct` with `format=json`.'
+    ViewUsed:
+      properties:
+        rx:
+          type: number
+          title: Rx
+          description: Degrees.
+        ry:
+          type: number
+          title: Ry
+          description: Degrees.
+        rz:
+          type: number
+          title: Rz
+          description: Degrees.
+        tx:
+          type: number
+          title: Tx
+          description: Metres.
+        ty:
+          type: number
+          title: Ty
+          description: Metres.
+        tz:
+          type: number
+          title: Tz
+          description: Metres.
+        source:
+          type: string
+          enum:
+          - pose
+          - form
+          - label
+          title: Source
+          description: '`pose`: the photo''s head pose; `form`: the `view` field; `label`: estimated from
+            the orientation image''s label channel.'
+      type: object
+      required:
+      - rx
+      - ry
+      - rz
+      - tx
+      - ty
+      - tz
+      - source
+      title: ViewUsed
+      description: The SPEC §4 view the answer was fitted (and drawn) in.
     InterpolateRequest:
       additionalProperties: false
       description: |-
@@ -709,6 +796,12 @@ components:
         refine:
           default: true
           title: Refine
+          type: boolean
+        fit:
+          default: true
+          description: 'With images: frames that are one image''s own hairstyle (its weight 1) are fitted
+            to that image in its view; blends and latents are not fitted.'
+          title: Fit
           type: boolean
         bust:
           default: false

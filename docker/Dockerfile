@@ -56,7 +56,7 @@ WORKDIR /app
 # folder even to be read, and compose runs the image with a read-only root, so the
 # compiled cache is built in /opt and copied to /tmp (a tmpfs there) at each start.
 RUN NUMBA_CACHE_DIR=/opt/hairnet-numba \
-    python3 -c "from service.reconstruct.refine import warm_up; warm_up()" \
+    python3 -c "from service.reconstruct import fit, refine; refine.warm_up(); fit.warm_up()" \
  && chmod -R a+rX /opt/hairnet-numba
 ENV NUMBA_CACHE_DIR=/tmp/hairnet-numba
 USER 10001:10001

@@ -19,13 +19,15 @@ import numpy as np
 from starlette.datastructures import UploadFile
 
 from hairnet import orientation
+from hairnet.camera import IMAGE_SIZE, View
 
 from .errors import ServiceError, invalid
 from .inference.batching import DeadlineExceeded
 from .inference.model import POINTS
 from .inference.work import StrandJob, StrandOutput
+from .reconstruct import fit as fitting
 from .reconstruct.density import StrandGrid
-from .reconstruct.refine import reconstruct
+from .reconstruct.refine import absolute, reconstruct
 from .runtime import Runtime
 from .settings import Settings, cpu_cores
 
@@ -33,11 +35,17 @@ from .settings import Settings, cpu_cores
 @dataclass
 class Prepared:
     """image : (3, 256, 256) float32 in [0, 1] (SPEC §5); timings : stage → seconds;
-    debug : name → PNG bytes (mask, orientation, overlay) when asked for."""
+    debug : name → PNG bytes (mask, orientation, overlay) when asked for;
+    view : the SPEC view the input was seen from (the photo's head pose, the `view` form
+        field, or estimated from the label channel); view_source : 'pose' | 'form' |
+        'label'; crop : (256, 256, 3) uint8 BGR photo in the SPEC frame (debug only)."""
 
     image: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)
     debug: dict[str, bytes] | None = None
+    view: View | None = None
+    view_source: str = "pose"
+    crop: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------------- uploads
@@ -55,6 +63,67 @@ async def read_upload(upload: UploadFile | None, name: str, settings: Settings) 
     if not data:
         raise ServiceError(400, "empty_image", f"{name} is empty (0 bytes)")
     return data
+
+
+def parse_view(text: str | None, kind: str) -> View | None:
+    """The `view` form field: a JSON object of the six SPEC §4 parameters (missing ones
+    0) or six comma-separated numbers rx, ry, rz, tx, ty, tz; None when absent.
+
+    raises : ServiceError 422 naming the bad component (or the malformed field)
+    """
+    import json
+
+    from .reconstruct.view import NAMES, check_view
+
+    if text is None or not text.strip():
+        return None
+    if kind != "orientation":
+        raise invalid("view is for input=orientation (a photo's view is its head pose)")
+    text = text.strip()
+    if text.startswith("{"):
+        try:
+            obj = json.loads(text)
+        except ValueError:
+            raise invalid("view must be a JSON object or six comma-separated numbers") from None
+        if not isinstance(obj, dict):
+            raise invalid("view must be a JSON object or six comma-separated numbers")
+        unknown = sorted(set(obj) - set(NAMES))
+        if unknown:
+            raise invalid(f"view has an unknown component {unknown[0]!r} (rx, ry, rz, tx, ty, tz)")
+        values = {n: obj.get(n, 0.0) for n in NAMES}
+        values = {n: v if not isinstance(v, bool) else None for n, v in values.items()}
+    else:
+        parts = [p.strip() for p in text.split(",")]
+        if len(parts) != 6:
+            raise invalid(
+                "view must have 6 comma-separated numbers (rx, ry, rz, tx, ty, tz), "
+                f"got {len(parts)}"
+            )
+        values = {}
+        for n, p in zip(NAMES, parts, strict=True):
+            try:
+                values[n] = float(p)
+            except ValueError:
+                values[n] = p
+    try:
+        return check_view(values)
+    except ValueError as e:
+        raise invalid(str(e)) from None
+
+
+def view_header(view: View) -> str:
+    """The `X-View` header: rx,ry,rz,tx,ty,tz (degrees, metres)."""
+    return ",".join(f"{float(x):.4g}" for x in view.as_array())
+
+
+def view_json(view: View | None, source: str) -> dict | None:
+    """The answer's `view` object (None when no view was needed)."""
+    if view is None:
+        return None
+    return {
+        **{k: round(float(getattr(view, k)), 4) for k in ("rx", "ry", "rz", "tx", "ty", "tz")},
+        "source": source,
+    }
 
 
 def check_strands(strands: int, settings: Settings) -> int:
@@ -87,13 +156,22 @@ def _preprocess_settings(settings: Settings):
 
 
 def prepare(
-    data: bytes, mask: bytes | None, kind: str, settings: Settings, debug: bool
+    data: bytes,
+    mask: bytes | None,
+    kind: str,
+    settings: Settings,
+    debug: bool,
+    view: View | None = None,
+    bust=None,
 ) -> Prepared:
     """Upload bytes → network input (runs in a worker thread).
 
     The one call site of the photo preprocessing: `service.preprocess.preprocess` for a
     photo, `service.preprocess.orientation_upload` for `input=orientation` (a SPEC §5 PNG
     as the official HairNet tools store it). Their `PreprocessError`s become 4xx answers.
+
+    view : for `input=orientation`, the view it was seen from (the `view` form field);
+        None: estimated from its label channel against `bust` (when a bust is given)
     """
     from . import preprocess as pp
 
@@ -112,12 +190,36 @@ def prepare(
                 "orientation": pp_debug.png(pp_debug.orientation_colour(image)),
                 "orientation_bgr8": pp_debug.png(orientation.to_bgr8(image)),
             }
-        return Prepared(image, {"preprocess": time.perf_counter() - t0}, pngs)
-    result = pp.preprocess(data, mask, _preprocess_settings(settings), debug_images=debug)
+        timings = {"preprocess": time.perf_counter() - t0}
+        source = "form"
+        if view is None and bust is not None:
+            from .reconstruct.view import estimate_view
+
+            t1 = time.perf_counter()
+            view, source = estimate_view(image, bust), "label"
+            timings["view"] = time.perf_counter() - t1
+        return Prepared(image, timings, pngs, view, source)
+    s = _preprocess_settings(settings)
+    result = pp.preprocess(data, mask, s, debug_images=debug)
     timings = {"preprocess": time.perf_counter() - t0}
     timings |= {f"preprocess.{k}": v / 1000.0 for k, v in result.timings_ms.items() if k != "total"}
     image = np.ascontiguousarray(result.image, np.float32)
-    return Prepared(image, timings, dict(result.debug_png) if debug else None)
+    crop = _photo_crop(data, result.pose.crop, s) if debug else None
+    pngs = dict(result.debug_png) if debug else None
+    return Prepared(image, timings, pngs, result.view, "pose", crop)
+
+
+def _photo_crop(data: bytes, crop: np.ndarray, s) -> np.ndarray:
+    """The photo in the 256-px SPEC frame, BGR: the preprocessing's own crop transform
+    (`HeadPose.crop`, full-resolution photo px → SPEC px) on the decoded photo."""
+    import cv2
+
+    from .preprocess import face, intake
+
+    decoded = intake.decode_image(data, s.limits, s.max_work_pixels)
+    to_spec = crop @ np.diag([1.0 / decoded.scale, 1.0 / decoded.scale, 1.0])
+    rgb = face.warp(decoded.rgb, to_spec, (IMAGE_SIZE, IMAGE_SIZE), border_value=(0, 0, 0))
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
 
 
 def prepare_job(
@@ -128,9 +230,15 @@ def prepare_job(
     settings: Settings,
     debug: bool,
     strands: int,
+    view: View | None = None,
+    fit: bool = False,
 ) -> tuple[Prepared, StrandGrid]:
-    """`prepare` and the strand grid of `strands` in one worker-thread hop (runs in one)."""
-    return prepare(data, mask, kind, settings, debug), runtime.grids(strands)
+    """`prepare` and the strand grid of `strands` in one worker-thread hop (runs in one).
+
+    fit : the view is needed (estimated for `input=orientation` when `view` is None)
+    """
+    bust = runtime.model.bust if fit else None
+    return prepare(data, mask, kind, settings, debug, view, bust), runtime.grids(strands)
 
 
 def debug_json(pngs: dict[str, bytes] | None) -> dict | None:
@@ -138,7 +246,10 @@ def debug_json(pngs: dict[str, bytes] | None) -> dict | None:
     if pngs is None:
         return None
     out = {k: base64.b64encode(v).decode("ascii") for k, v in pngs.items()}
-    for name in ("mask", "overlay", "orientation_bgr8", "strands"):
+    for name in (
+        "mask", "overlay", "orientation_bgr8", "strands", "strands_over_input",
+        "strands_over_photo",
+    ):  # fmt: skip
         out.setdefault(name, None)
     return out
 
@@ -173,8 +284,34 @@ async def run_jobs(runtime: Runtime, jobs: list[StrandJob], deadline: float) -> 
     return outs
 
 
-def finish(runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool) -> np.ndarray:
-    """Network output → final strands (n, 100, 3) float32 metres (paper §3.4)."""
+@dataclass(frozen=True)
+class FitTarget:
+    """What the fitting stage fits to: image (3, 256, 256) SPEC §5 input and its view."""
+
+    image: np.ndarray
+    view: View
+
+
+def fit_change(
+    runtime: Runtime, out: StrandOutput, grid: StrandGrid, target: FitTarget
+) -> fitting.Change:
+    """The fitting stage (`service.reconstruct.fit`) on the network's absolute strands."""
+    params = runtime.fit_params
+    plan = fitting.guide_cache(grid.height, grid.width, grid.cells, params)
+    guides = absolute(out.positions, grid.roots, out.cells, plan.strands)
+    return fitting.change(plan, guides, target.image, target.view, runtime.model.bust, params)
+
+
+def finish(
+    runtime: Runtime,
+    out: StrandOutput,
+    grid: StrandGrid,
+    refine: bool,
+    change: fitting.Change | None = None,
+) -> np.ndarray:
+    """Network output → final strands (n, 100, 3) float32 metres (paper §3.4), moved by
+    the fitting stage's change first when one is given."""
+    shift = None if change is None else (change.index, change.rows)
     return reconstruct(
         out.positions,
         out.curvature_map,
@@ -185,6 +322,7 @@ def finish(runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool) 
         phase_seed=grid.cells,
         threads=int(runtime.cpu.total_tokens) if runtime.cpu else 1,
         cells=out.cells,
+        shift=shift,
     )
 
 
@@ -198,21 +336,56 @@ class Delivered:
     payload: object
     reconstruct_s: float
     export_s: float
+    fit_s: float = 0.0
+    pngs: dict[str, bytes] | None = None
 
 
 def deliver(
-    runtime: Runtime, out: StrandOutput, grid: StrandGrid, refine: bool, fmt: str, bust: bool
+    runtime: Runtime,
+    out: StrandOutput,
+    grid: StrandGrid,
+    refine: bool,
+    fmt: str,
+    bust: bool,
+    target: FitTarget | None = None,
+    prepared: Prepared | None = None,
 ) -> Delivered:
-    """Network output → answer payload: `finish`, then `export` or `strands_json`, in one
-    worker-thread hop (runs in one; each hop costs the event loop and a thread wake-up)."""
+    """Network output → answer payload: the fitting stage (with a `target`), `finish`,
+    then `export` or `strands_json`, in one worker-thread hop (runs in one; each hop
+    costs the event loop and a thread wake-up). With a `prepared` that asked for debug
+    images and has a view, the strands are drawn over the input (and the photo)."""
     t0 = time.perf_counter()
-    hair = finish(runtime, out, grid, refine)
+    change = fit_change(runtime, out, grid, target) if target is not None else None
     t1 = time.perf_counter()
+    hair = finish(runtime, out, grid, refine, change)
+    t2 = time.perf_counter()
     if fmt == "json":
         payload = strands_json(hair)
     else:
         payload = export(runtime, fmt, hair, out.latent, grid, bust)
-    return Delivered(payload, t1 - t0, time.perf_counter() - t1)
+    pngs = None
+    if prepared is not None and prepared.debug is not None and prepared.view is not None:
+        pngs = strand_pngs(hair, prepared)
+    return Delivered(payload, t2 - t1, time.perf_counter() - t2, t1 - t0, pngs)
+
+
+def strand_pngs(hair: np.ndarray, prepared: Prepared) -> dict[str, bytes]:
+    """The answer's strands drawn in the input's view: over the orientation image's
+    colours (`strands_over_input`) and, for photos, over the photo's SPEC crop
+    (`strands_over_photo`); 512×512 PNGs."""
+    import cv2
+
+    from .preprocess import debug as pp_debug
+
+    big = 512
+    colours = cv2.resize(
+        pp_debug.orientation_colour(prepared.image), (big, big), interpolation=cv2.INTER_NEAREST
+    )
+    out = {"strands_over_input": pp_debug.png(fitting.draw_over(colours // 2, hair, prepared.view))}
+    if prepared.crop is not None:
+        photo = cv2.resize(prepared.crop, (big, big), interpolation=cv2.INTER_LINEAR)
+        out["strands_over_photo"] = pp_debug.png(fitting.draw_over(photo, hair, prepared.view))
+    return out
 
 
 # ---------------------------------------------------------------------- files
@@ -263,11 +436,16 @@ __all__ = [
     "POINTS",
     "Prepared",
     "Delivered",
+    "FitTarget",
     "check_strands",
+    "parse_view",
+    "view_header",
+    "view_json",
     "debug_json",
     "deliver",
     "export",
     "finish",
+    "fit_change",
     "in_thread",
     "prepare",
     "prepare_job",

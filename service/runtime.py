@@ -20,7 +20,8 @@ from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
 from .metrics import Metrics
-from .reconstruct import refine
+from .reconstruct import fit, refine
+from .reconstruct import view as view_estimate
 from .reconstruct.density import GridCache
 from .reconstruct.refine import RefineParams
 from .schemas import DEFAULT_STRANDS
@@ -55,6 +56,7 @@ class Runtime:
     params: RefineParams
     formats: dict[str, Any]
     cpu: anyio.CapacityLimiter | None = None  # per-request CPU work, one per core
+    fit_params: fit.FitParams = field(default_factory=fit.FitParams)
     ready: bool = False
     draining: bool = False
     _mesh: Any = field(default=None, repr=False)
@@ -110,7 +112,8 @@ class Runtime:
 
     async def warm_up(self) -> None:
         """One batch through the batcher at the default density, one run through every
-        session, and the reconstruction kernel (first runs are slow)."""
+        session, the reconstruction and fitting kernels (first runs are slow) and the
+        view estimate's silhouette bank."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
         image = np.zeros(IMAGE_SHAPE, np.float32)
@@ -120,6 +123,8 @@ class Runtime:
         await self.batcher.submit_many(jobs, deadline)
         await asyncio.to_thread(self.model.warm_up)  # every session of both thread sets
         await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
+        await asyncio.to_thread(fit.warm_up)
+        await asyncio.to_thread(view_estimate.warm_up, self.model.bust)  # silhouette bank
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:

@@ -78,6 +78,27 @@ class DebugImages(BaseModel):
     )
     overlay: str | None = Field(None, description="Mask, orientation and bust over the photo.")
     strands: str | None = Field(None, description="Orientation glyphs over the head crop.")
+    strands_over_input: str | None = Field(
+        None, description="The answer's strands drawn in the view over the input's colours."
+    )
+    strands_over_photo: str | None = Field(
+        None, description="The answer's strands drawn in the view over the photo's crop."
+    )
+
+
+class ViewUsed(BaseModel):
+    """The SPEC §4 view the answer was fitted (and drawn) in."""
+
+    rx: float = Field(description="Degrees.")
+    ry: float = Field(description="Degrees.")
+    rz: float = Field(description="Degrees.")
+    tx: float = Field(description="Metres.")
+    ty: float = Field(description="Metres.")
+    tz: float = Field(description="Metres.")
+    source: Literal["pose", "form", "label"] = Field(
+        description="`pose`: the photo's head pose; `form`: the `view` field; `label`: "
+        "estimated from the orientation image's label channel."
+    )
 
 
 class ReconstructResponse(BaseModel):
@@ -92,6 +113,10 @@ class ReconstructResponse(BaseModel):
     latent: list[float] = Field(description="The hairstyle's code z, for /interpolate.")
     strands: list[list[Point]] = Field(
         description="Strands, root first, [x, y, z] in metres, SPEC frame (y up, face +z)."
+    )
+    fit: bool = Field(description="Whether the strands were fitted to the input.")
+    view: ViewUsed | None = Field(
+        None, description="The view used (also the `X-View` header); null without fit/debug."
     )
     debug: DebugImages | None = None
 
@@ -120,6 +145,11 @@ class InterpolateRequest(BaseModel):
     strands: int = Field(DEFAULT_STRANDS, description="Strands per hairstyle.")
     format: FormatName = "json"
     refine: bool = True
+    fit: bool = Field(
+        True,
+        description="With images: frames that are one image's own hairstyle (its weight "
+        "1) are fitted to that image in its view; blends and latents are not fitted.",
+    )
     bust: bool = Field(False, description="Add the bust mesh (glb, usd).")
 
 

@@ -208,6 +208,8 @@ def refine_strands(
     max_radius,
     out,
     radius_out,
+    shift_index,
+    shift_rows,
 ):
     """Network output → final strands, for every strand of the given arrays.
 
@@ -220,6 +222,9 @@ def refine_strands(
     refine : smooth and curl (else only absolute positions and push-out)
     writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl, or
         pass a (0, p) array to skip it (12 MB of writes at 30K strands nobody reads)
+    shift_index : (n,) int64, the row of shift_rows ((k, p, 3) float32 metres) added to
+        strand i's absolute points before refinement (the fitting's change), −1 for none;
+        a (0,) array: no strand moves
     """
     n, p = cells.shape[0], curvatures.shape[0]
     keep_radius = radius_out.shape[0] > 0
@@ -258,6 +263,11 @@ def refine_strands(
                 x[d, r] = roots[i, d]  # the root is where the scalp table says
                 for j in range(1, p):
                     x[d, r + j] = roots[i, d] + pos_tile[3 * j + d, k]
+            if shift_index.shape[0] > 0 and shift_index[i] >= 0:
+                row_ = shift_index[i]
+                for d in range(3):
+                    for j in range(1, p):
+                        x[d, r + j] += shift_rows[row_, j, d]
             curled = False
             if refine:
                 smooth_rows(x, smooth_weights, y)

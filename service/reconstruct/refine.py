@@ -41,6 +41,8 @@ ROUNDING_MARGIN = 2e-6
 MIN_STRANDS_PER_THREAD = 4096  # below this a second thread costs more than it saves
 
 _pool: ThreadPoolExecutor | None = None
+_NO_SHIFT_INDEX = np.zeros(0, np.int64)
+_NO_SHIFT_ROWS = np.zeros((1, 1, 3), np.float32)
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,7 @@ def refine_with_radius(
     threads: int = 1,
     cells: np.ndarray | None = None,
     keep_radius: bool = True,
+    shift: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Network output → final strands, and the curl radius added at every point.
 
@@ -85,6 +88,9 @@ def refine_with_radius(
     threads : slices of at least 4,096 strands run side by side in up to this many threads
     cells : (n,) int, the column of each strand in the decoder layout
     keep_radius : False: radius comes back empty, (0, p) (`reconstruct` needs none)
+    shift : (index (n,) int64, rows (k, p, 3) float32 metres): strand i's absolute points
+        move by rows[index[i]] before refinement (index −1: not at all), the fitting
+        stage's change (`service.reconstruct.fit.Change`); None: no strand moves
     returns : strands (n, p, 3) float32 metres, SPEC frame, no point but the root inside
         the bust; radius (n, p) float32 metres (0 where no curl was added)
     """
@@ -108,12 +114,21 @@ def refine_with_radius(
     blur_w = gaussian_weights(kernels.CURL_BLUR_SIGMA, 1 + 2 * kernels.CURL_BLUR_RADIUS)
     col = colliders(np.ascontiguousarray(bust.ellipsoids, np.float64))
     margin = params.push_out_margin + ROUNDING_MARGIN
+    if shift is None:
+        shift_index, shift_rows = _NO_SHIFT_INDEX, _NO_SHIFT_ROWS
+    else:
+        shift_index = np.ascontiguousarray(shift[0], np.int64)
+        shift_rows = np.ascontiguousarray(shift[1], np.float32)
+        if len(shift_rows) == 0:
+            shift_index = _NO_SHIFT_INDEX
+        shift_rows = shift_rows if len(shift_rows) else np.zeros((1, p, 3), np.float32)
 
     def run(lo: int, hi: int) -> None:
         kernels.refine_strands(
             positions, curvatures, cells[lo:hi], roots[lo:hi], seeds[lo:hi], col, margin,
             smooth_w, blur_w, refine, params.curl_threshold, params.curl_period,
             params.curl_max_radius, out[lo:hi], radius[lo:hi],
+            shift_index[lo:hi] if len(shift_index) else shift_index, shift_rows,
         )  # fmt: skip
 
     parts = max(1, min(threads, n // MIN_STRANDS_PER_THREAD))
@@ -139,12 +154,30 @@ def reconstruct(
     phase_seed: np.ndarray | None = None,
     threads: int = 1,
     cells: np.ndarray | None = None,
+    shift: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Network output → final strands (n, p, 3) float32 metres; see `refine_with_radius`."""
     return refine_with_radius(
         offsets, curvatures, roots, bust, params, refine, phase_seed, threads, cells,
-        keep_radius=False,
+        keep_radius=False, shift=shift,
     )[0]  # fmt: skip
+
+
+def absolute(
+    offsets: np.ndarray, roots: np.ndarray, cells: np.ndarray, which: np.ndarray
+) -> np.ndarray:
+    """Step 1 alone for some strands: root + offset, the root where the scalp table says.
+
+    offsets : (3p, M) float32, the strand decoder's layout; roots : (n, 3) float
+    cells : (n,) int, the column of each strand; which : (m,) int, the strands wanted
+    returns : (m, p, 3) float32 metres (what the fitting stage takes)
+    """
+    which = np.asarray(which, np.int64)
+    cols = offsets[:, np.asarray(cells)[which]]  # (3p, m)
+    out = np.ascontiguousarray(cols.T.reshape(len(which), -1, 3), np.float32)
+    out += np.asarray(roots, np.float32)[which, None, :]
+    out[:, 0] = np.asarray(roots, np.float32)[which]
+    return out
 
 
 def warm_up() -> None:

@@ -54,6 +54,12 @@ _FORM_SCHEMA = {
         "strands": {"type": "integer", "default": 1024},
         "format": {"type": "string", "enum": ["json", "npz", "glb", "data", "hair", "usd"]},
         "refine": {"type": "boolean", "default": True},
+        "fit": {
+            "type": "boolean",
+            "default": True,
+            "description": "Frames that are one image's own hairstyle (its weight 1) are "
+            "fitted to that image in its view (docs/SERVICE.md, Fitting).",
+        },
         "bust": {"type": "boolean", "default": False},
         "input": {"type": "string", "enum": ["photo", "orientation"], "default": "photo"},
     },
@@ -139,7 +145,9 @@ async def parse(request: Request, settings: Settings) -> tuple[InterpolateReques
             unknown = set(form.keys()) - set(_FORM_SCHEMA["properties"])
             if unknown:
                 raise invalid(f"unknown form field {sorted(unknown)[0]!r}")
-            fields = {k: form.get(k) for k in ("steps", "strands", "format", "refine", "bust")}
+            fields = {
+                k: form.get(k) for k in ("steps", "strands", "format", "refine", "bust", "fit")
+            }
             fields = {k: v for k, v in fields.items() if v is not None}
             for name in ("latents", "weights", "corners"):
                 value = _json_field(form, name)
@@ -200,10 +208,13 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
             f"holds at most {cap}"
         )
     timings: dict[str, float] = {}
+    prepared: list = []
     if req.latents is not None:
         codes = check_latents(req.latents, runtime.model.info.latent_dim)
     else:
-        codes = await _encode_images(runtime, settings, images, kind, deadline, timings)
+        codes, prepared = await _encode_images(
+            runtime, settings, images, kind, deadline, timings, req.fit
+        )
     blends = (weights @ codes.astype(np.float64)).astype(np.float32)  # (m, D)
     grid = await pipeline.in_thread(deadline, runtime.grids, req.strands, limiter=runtime.cpu)
     t0 = time.perf_counter()
@@ -221,10 +232,13 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
             req.refine,
             req.format,
             req.bust,
+            _fit_target(w, prepared) if req.fit else None,
             limiter=runtime.cpu,
         )
-        for out in outs
+        for out, w in zip(outs, weights, strict=True)
     ]
+    if prepared and req.fit:
+        timings["fit"] = sum(a.fit_s for a in answers)
     timings["reconstruct"] = sum(a.reconstruct_s for a in answers)
     timings["export"] = sum(a.export_s for a in answers)
     payloads = [a.payload for a in answers]  # files, or strand arrays for json
@@ -257,10 +271,28 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
     return json_response(content, headers)
 
 
+def _fit_target(weights: np.ndarray, prepared: list) -> pipeline.FitTarget | None:
+    """The image a frame is fitted to: the one whose own hairstyle it is (weight 1); a
+    blend of several matches no picture and is left as the network decodes it."""
+    if not prepared:
+        return None
+    i = int(np.argmax(weights))
+    if weights[i] < 1.0 - 1e-6 or prepared[i].view is None:
+        return None
+    return pipeline.FitTarget(prepared[i].image, prepared[i].view)
+
+
 async def _encode_images(
-    runtime, settings: Settings, images: list, kind: str, deadline: float, timings: dict
-) -> np.ndarray:
-    """Uploaded images → their latent codes (k, D) float32, one batch through the encoder."""
+    runtime,
+    settings: Settings,
+    images: list,
+    kind: str,
+    deadline: float,
+    timings: dict,
+    fit: bool = False,
+) -> tuple[np.ndarray, list]:
+    """Uploaded images → their latent codes (k, D) float32, one batch through the
+    encoder, and their `pipeline.Prepared` (with views when `fit`)."""
     prepared = []
     t0 = time.perf_counter()
     for i, upload in enumerate(images):
@@ -277,6 +309,8 @@ async def _encode_images(
                     kind,
                     settings,
                     False,
+                    None,
+                    runtime.model.bust if fit else None,
                     limiter=runtime.cpu,
                 )
             )
@@ -285,4 +319,4 @@ async def _encode_images(
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
     outs = await pipeline.run_jobs(runtime, [StrandJob(image=p.image) for p in prepared], deadline)
-    return np.stack([o.latent for o in outs])
+    return np.stack([o.latent for o in outs]), prepared

@@ -60,25 +60,47 @@ async def reconstruct(
         InputKind, Form(description="`orientation`: the upload is a SPEC §5 PNG.")
     ] = "photo",
     bust: Annotated[bool, Form(description="Add the bust mesh (glb, usd).")] = False,
+    fit: Annotated[
+        bool,
+        Form(
+            description="Fit the visible strands to the input's hair region and direction "
+            "field in its view (docs/SERVICE.md, Fitting)."
+        ),
+    ] = True,
+    view: Annotated[
+        str | None,
+        Form(
+            description="With input=orientation: the SPEC §4 view it was seen from, a JSON "
+            'object {"rx", "ry", "rz" (degrees), "tx", "ty", "tz" (metres)} or six '
+            "comma-separated numbers in that order; without it the view is estimated from "
+            "the label channel. Photos use their estimated head pose."
+        ),
+    ] = None,
 ):
     t_start = time.perf_counter()
     deadline = time.monotonic() + settings.request_timeout_s
     pipeline.check_strands(strands, settings)
+    given_view = pipeline.parse_view(view, input)
     data = await pipeline.read_upload(image, "image", settings)
     mask_data = await pipeline.read_upload(mask, "mask", settings)
+    wants_view = fit or debug
     prepared, grid = await pipeline.in_thread(
         deadline, pipeline.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
-        limiter=runtime.cpu,
+        given_view, wants_view, limiter=runtime.cpu,
     )  # fmt: skip
     t_queue = time.perf_counter()
     out = await runtime.batcher.submit(StrandJob(image=prepared.image, grid=grid), deadline)
     t_model = time.perf_counter() - t_queue
+    target = pipeline.FitTarget(prepared.image, prepared.view) if fit else None
     answer = await pipeline.in_thread(
-        deadline, pipeline.deliver, runtime, out, grid, refine, format, bust, limiter=runtime.cpu
-    )
+        deadline, pipeline.deliver, runtime, out, grid, refine, format, bust, target, prepared,
+        limiter=runtime.cpu,
+    )  # fmt: skip
     timings = {**prepared.timings}
     timings["queue"] = max(t_model - sum(out.timings.values()), 0.0)
     timings |= out.timings
+    if fit:
+        timings["fit"] = answer.fit_s
     timings["reconstruct"] = answer.reconstruct_s
     timings["export"] = answer.export_s
     timings["total"] = time.perf_counter() - t_start
@@ -89,7 +111,10 @@ async def reconstruct(
         "X-Points-Per-Strand": str(POINTS),
         "X-Batch-Size": str(out.batch_size),
         "Server-Timing": server_timing(ms),
+        "X-Fit": "true" if fit else "false",
     }
+    if prepared.view is not None:
+        headers["X-View"] = pipeline.view_header(prepared.view)
     if format != "json":
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
@@ -98,6 +123,10 @@ async def reconstruct(
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
         "latent": latent_list(out.latent),
         "strands": answer.payload,
-        "debug": pipeline.debug_json(prepared.debug),
+        "fit": fit,
+        "view": pipeline.view_json(prepared.view, prepared.view_source),
+        "debug": pipeline.debug_json(
+            None if prepared.debug is None else {**prepared.debug, **(answer.pngs or {})}
+        ),
     }
     return json_response(content, headers)

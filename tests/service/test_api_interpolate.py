@@ -18,7 +18,7 @@ def styles(client, orientation_png, orientation_png_b) -> list[dict]:
     """Two reconstructions (200 strands each): their latents and strands."""
     out = []
     for png in (orientation_png, orientation_png_b):
-        r = client.post("/reconstruct", **upload(png, strands=200))
+        r = client.post("/reconstruct", **upload(png, strands=200, fit=False))
         assert r.status_code == 200
         out.append(r.json())
     return out

@@ -67,12 +67,17 @@ def test_debug_images_are_pngs(answer):
     import cv2
 
     debug = answer["debug"]
-    assert set(debug) == {"mask", "orientation", "orientation_bgr8", "overlay", "strands"}
+    assert set(debug) == {
+        "mask", "orientation", "orientation_bgr8", "overlay", "strands", "strands_over_input",
+        "strands_over_photo",
+    }  # fmt: skip
+    assert debug["strands_over_photo"] is None  # an orientation upload has no photo
 
     def decode(name):
         return cv2.imdecode(np.frombuffer(base64.b64decode(debug[name]), np.uint8), -1)
 
     assert decode("orientation").shape[2] == 3
+    assert decode("strands_over_input").shape == (512, 512, 3)
     assert decode("orientation_bgr8").shape == (256, 256, 3)
     mask = decode("mask")
     assert mask.shape == (256, 256) and mask.max() == 255

@@ -1,0 +1,346 @@
+"""Fitting the strands to the input: the visible strands follow the picture's hair.
+
+Runs after the network decode and before §3.4 refinement (`refine.reconstruct` takes the
+change it computes). Given the SPEC §5 input (direction field φ and hair/body label) and
+the view it was seen from:
+
+1. **Guides.** Grids up to 48×48 cells fit every strand; denser grids fit one guide per
+   cell of a 32×32 grid over the scalp's (u, v) (the strand nearest the cell's centre)
+   and pass the change on to the others by the bilinear map that upsamples the features.
+2. **Visibility.** The guides are projected with the SPEC camera and rasterised into a
+   depth buffer (segments, nearest wins); a point is visible (SPEC §4) when it lies in
+   the image and no more than 5 cm behind the nearest of that buffer and the bust along
+   its own ray.
+3. **Tracing.** From each guide's first visible point on the hair region, its path is
+   traced again in 2D along the input's direction field (midpoint rule), one step per
+   predicted segment with that segment's own 2D length; of the field's two directions
+   the one agreeing with the predicted segment (and the previous step) is taken, which
+   resolves the 180° ambiguity with the prediction. Each traced point is back-projected
+   at the network's depth of the point it replaces, so the depth along the strand is the
+   network's, re-parametrised by arc length. Tracing stops (a) where the region ends:
+   the strand is shortened there; (b) where the prediction goes out of sight: the rest
+   keeps the network's shape, moved by the last point's change faded out (smoothstep)
+   over `fade` metres; (c) where the prediction ends with the field still inside the
+   region: the strand goes on along the field at its last depth until the region's edge,
+   by at most `extend_fraction` of its length and `extend_max` metres. A guide seen only
+   off the hair region is cut where it comes into view. Shortened strands keep at least
+   `min_length`. The path is resampled to 100 points by arc length.
+4. **Blending.** The change (fitted − predicted, point by point) of a traced guide is
+   its own; a guide cell that was not traced takes the Gaussian-weighted (σ =
+   `blend_sigma` cells, `blend_radius` cells around) mean of its traced neighbours'
+   changes, the weights summed to at least 1 so that the change fades out away from
+   the seen hair; a strand with no traced guide near keeps the network's shape exactly.
+
+Roots never move; push-out (refine step 4) then keeps every point out of the bust.
+Cost on the project's 2-core machine: about 4–6 ms for 1K strands (all guides) and
+about as much again at 9K (1K guides, the change sampled per strand), see bench/fit.py.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hairnet import orientation
+from hairnet.bust import Bust
+from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
+
+from . import fit_kernels as k
+
+GUIDE_SIDE = 32  # guide cells per side on dense grids (the network's own resolution)
+
+
+@dataclass(frozen=True)
+class FitParams:
+    """Lengths in metres; blend_* in guide cells; direct_side: grids up to this side fit
+    every strand."""
+
+    tolerance: float = 0.05  # SPEC §4 visibility
+    fade: float = 0.03
+    extend_fraction: float = 0.5
+    extend_max: float = 0.10
+    min_length: float = 0.01
+    max_extra_steps: int = 200
+    keep: float = 1.0
+    smooth_traced: bool = False
+    blend_sigma: float = 1.0
+    blend_radius: int = 2
+    direct_side: int = 48
+
+
+@dataclass(frozen=True)
+class Guides:
+    """Which strands are fitted and how their change reaches the rest.
+
+    strands : (m,) int64 indices of the guide strands among the n
+    table : (Hg, Wg) int64 guide of each guide cell, −1 where none
+    own : (n,) int64 flat guide cell of each guide strand, −1 for the others
+    gx, gy : (n,) float64 every strand's guide-grid coordinates
+    """
+
+    strands: np.ndarray
+    table: np.ndarray
+    own: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+
+
+@dataclass
+class Change:
+    """The fitting's answer for n strands: strand i moves by rows[index[i]] (index −1: not
+    at all). rows : (k, p, 3) float32 metres; traced : guides re-traced."""
+
+    index: np.ndarray
+    rows: np.ndarray
+    traced: int
+
+    @property
+    def moved(self) -> int:
+        return int((self.index >= 0).sum())
+
+
+def plan_guides(height: int, width: int, cells: np.ndarray, params: FitParams) -> Guides:
+    """The guides of the strands at `cells` of an H×W scalp grid (see the module)."""
+    cells = np.asarray(cells, np.int64)
+    n = len(cells)
+    row, col = cells // width, cells % width
+    u, v = (col + 0.5) / width, (row + 0.5) / height
+    if max(height, width) <= params.direct_side:
+        table = np.full((height, width), -1, np.int64)
+        table.flat[cells] = np.arange(n)
+        return Guides(np.arange(n), table, cells.copy(), col.astype(float), row.astype(float))
+    g = GUIDE_SIDE
+    gx, gy = u * g - 0.5, v * g - 0.5
+    bx, by = np.clip(np.round(gx), 0, g - 1).astype(np.int64), np.clip(np.round(gy), 0, g - 1)
+    by = by.astype(np.int64)
+    dist = (gx - bx) ** 2 + (gy - by) ** 2
+    flat = by * g + bx
+    order = np.lexsort((dist, flat))  # per cell, nearest first
+    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+    table = np.full((g, g), -1, np.int64)
+    table.flat[flat[first]] = np.arange(len(first))
+    own = np.full(n, -1, np.int64)
+    own[first] = flat[first]
+    return Guides(first.astype(np.int64), table, own, gx, gy)
+
+
+class GuideCache:
+    """`plan_guides` once per grid (the grids themselves are cached by `GridCache`)."""
+
+    def __init__(self, size: int = 16):
+        self.size = size
+        self._cache: OrderedDict[tuple, Guides] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, height: int, width: int, cells: np.ndarray, params: FitParams) -> Guides:
+        key = (height, width, len(cells), int(cells[0]) if len(cells) else -1, params)
+        with self._lock:
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+                return hit
+        guides = plan_guides(height, width, cells, params)
+        with self._lock:
+            self._cache[key] = guides
+            while len(self._cache) > self.size:
+                self._cache.popitem(last=False)
+        return guides
+
+
+guide_cache = GuideCache()
+
+
+def hair_field(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(3, 256, 256) SPEC §5 input → cos φ, sin φ (256, 256) float32 (straight from the
+    channels, no angle needed), hair (256, 256) bool."""
+    image = np.asarray(image, np.float32)
+    cos_phi = np.ascontiguousarray(2.0 * image[0] - 1.0)
+    return cos_phi, np.ascontiguousarray(image[1]), image[2] == orientation.LABEL_HAIR
+
+
+def trace(
+    guides: np.ndarray, image: np.ndarray, view: View, bust: Bust, params: FitParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steps 2–3 on the guide strands.
+
+    guides : (m, p, 3) float32 metres, absolute
+    returns : fitted (m, p, 3) float32 (rows of untraced guides 0); traced (m,) bool
+    """
+    guides = np.ascontiguousarray(guides, np.float32)
+    m, p = guides.shape[:2]
+    cos_phi, sin_phi, hair = hair_field(image)
+    cam = camera_matrix(view)
+    half = IMAGE_SIZE / 2
+    px = np.empty((m, p, 2))
+    depth = np.empty((m, p))
+    k.project_points(guides, cam, FOCAL_PX, half, px, depth)
+    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+    dcol = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    drow = np.zeros_like(dcol)
+    k.rasterise(px, depth, 1.0, zbuf, dcol, drow)
+    visible = np.empty((m, p), np.bool_)
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    k.visible_points(guides, px, depth, zbuf, cam, ell, params.tolerance, visible)
+    fitted = np.zeros_like(guides)
+    traced = np.empty(m, np.bool_)
+    k.trace_strands(
+        guides, px, depth, visible, cos_phi, sin_phi, hair, cam,
+        FOCAL_PX, half, params.fade, params.extend_fraction, params.extend_max,
+        params.min_length, params.max_extra_steps, params.keep, fitted, traced,
+    )  # fmt: skip
+    return fitted, traced
+
+
+def change(
+    plan: Guides,
+    predicted: np.ndarray,
+    image: np.ndarray,
+    view: View,
+    bust: Bust,
+    params: FitParams,
+) -> Change:
+    """The fitting of n strands, from their guides' predicted strands.
+
+    predicted : (m, p, 3) float32 metres, absolute, the guides' strands (plan.strands)
+    """
+    n, p = len(plan.own), predicted.shape[1]
+    none = Change(np.full(n, -1, np.int64), np.zeros((0, p, 3), np.float32), 0)
+    if not (image[2] == orientation.LABEL_HAIR).any():
+        return none
+    fitted, traced = trace(predicted, image, view, bust, params)
+    if not traced.any():
+        return none
+    delta = np.where(traced[:, None, None], fitted - predicted, np.float32(0))
+    h, w = plan.table.shape
+    grid = np.empty((h, w, p, 3), np.float32)
+    has = np.empty((h, w), np.bool_)
+    k.blend_grid(
+        delta, traced, plan.table, params.blend_sigma, params.blend_radius,
+        params.smooth_traced, grid, has,
+    )  # fmt: skip
+    index = np.empty(n, np.int64)
+    rows = np.empty((n, p, 3), np.float32)
+    used = k.sample_grid(plan.gx, plan.gy, plan.own, grid, has, plan.table >= 0, index, rows)
+    return Change(index, rows[:used], int(traced.sum()))
+
+
+def fit_strands(
+    strands: np.ndarray,
+    height: int,
+    width: int,
+    cells: np.ndarray,
+    image: np.ndarray,
+    view: View,
+    bust: Bust,
+    params: FitParams | None = None,
+) -> np.ndarray:
+    """Fit absolute strands to the input (the whole stage on (n, p, 3) arrays).
+
+    strands : (n, p, 3) float32 metres, root first, grown at `cells` (row-major flat
+        indices) of an H×W scalp grid; image : (3, 256, 256) SPEC §5 input
+    returns : (n, p, 3) float32; strands with no change are bitwise the input's
+    """
+    params = params or FitParams()
+    strands = np.ascontiguousarray(strands, np.float32)
+    plan = guide_cache(height, width, np.asarray(cells, np.int64), params)
+    c = change(plan, strands[plan.strands], image, view, bust, params)
+    out = strands.copy()
+    moved = c.index >= 0
+    out[moved] += c.rows[c.index[moved]]
+    return out
+
+
+# ------------------------------------------------------------------------------ renders
+def render_hair(
+    strands: np.ndarray, view: View, bust: Bust, body: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Strands drawn as training renders draw them: z-buffered segments, only hair in
+    front of the body, gaps closed by a 3×3 morphological close.
+
+    strands : (n, p, 3) float metres; body : (256, 256) bust depth (computed if None)
+    returns : hair (256, 256) bool; phi (256, 256) float32 radians of the winning
+        segment (0 where no segment)
+    """
+    from hairnet.render import body_depth
+
+    strands = np.ascontiguousarray(strands, np.float32)
+    n, p = strands.shape[:2]
+    px = np.empty((n, p, 2))
+    depth = np.empty((n, p))
+    k.project_points(strands, camera_matrix(view), FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+    dcol = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    drow = np.zeros_like(dcol)
+    k.rasterise(px, depth, 0.7, zbuf, dcol, drow)  # as training renders sample them
+    if body is None:
+        body = body_depth(view, bust)
+    splat = np.isfinite(zbuf) & (zbuf < body)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    hair = cv2.morphologyEx(splat.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    phi = np.where(splat, orientation.direction_angle(dcol, drow), np.float32(0))
+    return hair, phi.astype(np.float32)
+
+
+def reprojection(
+    strands: np.ndarray, image: np.ndarray, view: View, bust: Bust, body: np.ndarray | None = None
+) -> dict[str, float]:
+    """How the strands drawn in the view match the input.
+
+    iou : silhouette IoU of the rendered hair and the input's hair region;
+    orientation_deg : mean undirected angle difference over pixels both cover, of the
+        rendered field (smoothed into the closed silhouette as training renders are) and
+        the input's (HairStep's HairSale)
+    """
+    hair, phi = render_hair(strands, view, bust, body)
+    phi_in, label = orientation.decode(image)
+    hair_in = label == orientation.LABEL_HAIR
+    union = int((hair | hair_in).sum())
+    both = hair & hair_in
+    iou = float(both.sum() / union) if union else 1.0
+    splat = phi != 0
+    smooth = orientation.smooth_directions(phi, splat.astype(np.float32), 1.0)
+    diff = orientation.angle_difference(smooth[both], phi_in[both])
+    err = float(np.degrees(diff.mean())) if both.any() else float("nan")
+    return {"iou": iou, "orientation_deg": err}
+
+
+def draw_over(
+    background_bgr: np.ndarray, strands: np.ndarray, view: View, max_strands: int = 3000
+) -> np.ndarray:
+    """The strands drawn as thin lines over a picture of the SPEC frame.
+
+    background_bgr : (N, N, 3) uint8, the 256-px frame at N/256 × resolution
+    returns : (N, N, 3) uint8 BGR
+    """
+    from hairnet.camera import project
+
+    n_px = background_bgr.shape[0]
+    scale = n_px / IMAGE_SIZE
+    out = background_bgr.copy()
+    step = max(1, len(strands) // max_strands)
+    px, depth = project(np.asarray(strands[::step], np.float64), view)
+    pts = np.round((px * scale - 0.5) * 16).astype(np.int32)
+    colours = cv2.applyColorMap(
+        np.linspace(0, 255, len(pts)).astype(np.uint8)[:, None], cv2.COLORMAP_TURBO
+    )[:, 0]
+    for i in range(len(pts)):
+        if (depth[i] > 0).all():
+            c = tuple(int(x) for x in colours[i])
+            cv2.polylines(out, [pts[i]], False, c, 1, cv2.LINE_AA, shift=4)
+    return out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels: the first call takes seconds."""
+    strands = np.zeros((4, 100, 3), np.float32)
+    strands[:, :, 1] = 1.85 - np.linspace(0, 0.2, 100)
+    strands[:, :, 2] = 0.12
+    strands[:, :, 0] = np.float32([-0.02, -0.01, 0.01, 0.02])[:, None]
+    image = np.zeros((3, IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    image[:, 40:200, 60:200] = np.float32([0.5, 1.0, 1.0])[:, None, None]  # vertical hair
+    fit_strands(strands, 2, 2, np.arange(4), image, View(), Bust())
+    fit_strands(strands, 64, 64, np.arange(4) * 700, image, View(), Bust())

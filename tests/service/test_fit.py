@@ -1,0 +1,222 @@
+"""The fitting stage (service/reconstruct/fit.py) on synthetic hair whose input is
+changed, so that each test fails when the fitting does not follow the input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from svc_helpers import assert_error, png_bytes, upload
+
+from hairnet import orientation
+from hairnet.bust import Bust
+from hairnet.camera import View
+from hairnet.render import body_depth
+from hairnet.scalp import grid_scalp
+from service.reconstruct import fit, refine
+
+VIEW = View(tz=-0.25)
+BUST = Bust()
+
+
+@pytest.fixture(scope="module")
+def hair():
+    """(n, 100, 3) strands: out along the scalp normal, then down and toward +x (a side
+    sweep), 30 cm; their cells on the 32×32 grid."""
+    scalp = grid_scalp(bust=BUST)
+    cells = np.flatnonzero(scalp.mask.reshape(-1))
+    roots = scalp.roots.reshape(-1, 3)[cells].astype(np.float64)
+    normals = scalp.normals.reshape(-1, 3)[cells].astype(np.float64)
+    s = np.linspace(0.0, 1.0, 100)[None, :, None]
+    down = np.array([0.35, -1.0, 0.15])
+    down /= np.linalg.norm(down)
+    bend = np.minimum(s / 0.1, 1.0)
+    direction = (1 - bend) * normals[:, None] + bend * down
+    steps = direction / np.linalg.norm(direction, axis=-1, keepdims=True) * (0.3 / 99)
+    strands = roots[:, None] + np.concatenate(
+        [np.zeros_like(steps[:, :1]), steps[:, 1:]], 1
+    ).cumsum(1)
+    strands = BUST.push_out(strands, 0.002)
+    strands[:, 0] = roots
+    return strands.astype(np.float32), cells
+
+
+def _input(strands, view=VIEW) -> np.ndarray:
+    """The SPEC §5 input of strands: rendered hair (and its directions) over the bust."""
+    body = body_depth(view, BUST)
+    region, phi = fit.render_hair(strands, view, BUST, body)
+    phi = orientation.smooth_directions(phi, (phi != 0).astype(np.float32), 1.0)
+    label = np.where(region, 1.0, np.where(np.isfinite(body), 0.5, 0.0))
+    return orientation.encode(phi, label)
+
+
+def _mirror(image: np.ndarray) -> np.ndarray:
+    """The input seen in a mirror: columns reversed, directions φ → π − φ."""
+    phi, label = orientation.decode(image[:, :, ::-1])
+    return orientation.encode(np.pi - phi, label)
+
+
+def _final(strands, cells, image, fitted=True):
+    if fitted:
+        strands = fit.fit_strands(strands, 32, 32, cells, image, VIEW, BUST)
+    offsets = strands - strands[:, :1]
+    curv = np.zeros(strands.shape[:2], np.float32)
+    return refine.reconstruct(offsets, curv, strands[:, 0], BUST, refine.RefineParams())
+
+
+def test_cut_region_shortens_the_strands_that_left_it(hair):
+    strands, cells = hair
+    image = _input(strands)
+    cut = image.copy()
+    rows = np.arange(256)[:, None] >= 150  # the lower part of the hair is removed
+    gone = rows & (image[2] == 1.0)
+    cut[:2, gone] = 0.0
+    cut[2, gone] = 0.0
+    before = fit.reprojection(_final(strands, cells, cut, fitted=False), cut, VIEW, BUST)
+    answer = _final(strands, cells, cut)
+    after = fit.reprojection(answer, cut, VIEW, BUST)
+    assert after["iou"] > before["iou"] + 0.1, (before, after)
+    drawn, _ = fit.render_hair(answer, VIEW, BUST)
+    unfitted, _ = fit.render_hair(_final(strands, cells, cut, fitted=False), VIEW, BUST)
+    # strands hidden behind the cut ones keep the network's shape and show through there
+    assert (drawn & gone).sum() < 0.6 * (unfitted & gone).sum()
+
+
+def test_mirrored_input_turns_the_sweep(hair):
+    strands, cells = hair
+    mirrored = _mirror(_input(strands))
+    before = fit.reprojection(_final(strands, cells, mirrored, fitted=False), mirrored, VIEW, BUST)
+    answer = _final(strands, cells, mirrored)
+    after = fit.reprojection(answer, mirrored, VIEW, BUST)
+    assert after["orientation_deg"] < before["orientation_deg"] - 5, (before, after)
+    assert after["iou"] > before["iou"], (before, after)
+    # the visible strands now sweep toward −x, as the mirrored picture does
+    tips = answer[:, -1, 0] - answer[:, 0, 0]
+    unfitted = strands[:, -1, 0] - strands[:, 0, 0]
+    front = strands[:, 0, 2] > 0.0
+    assert np.median(tips[front]) < np.median(unfitted[front]) - 0.02
+
+
+def test_same_input_changes_little(hair):
+    strands, cells = hair
+    image = _input(strands)
+    moved = fit.fit_strands(strands, 32, 32, cells, image, VIEW, BUST)
+    assert np.median(np.linalg.norm(moved - strands, axis=-1)) < 0.01
+
+
+def test_empty_hair_region_leaves_strands_unchanged(hair):
+    strands, cells = hair
+    image = _input(strands)
+    image[:2] = 0.0
+    image[2][image[2] == 1.0] = 0.5
+    out = fit.fit_strands(strands, 32, 32, cells, image, VIEW, BUST)
+    assert out.tobytes() == strands.tobytes()
+
+
+def test_unseen_strands_keep_their_shape_exactly(hair):
+    strands, cells = hair
+    image = _input(strands)
+    out = fit.fit_strands(strands, 32, 32, cells, image, View(ry=180.0, tz=-0.25), BUST)
+    # seen from behind, the front of the scalp is hidden: its strands stay bitwise
+    same = (out == strands).all(axis=(1, 2))
+    assert same[strands[:, 0, 2] > 0.07].mean() > 0.9
+
+
+def test_dense_grid_uses_guides_and_moves_everything_near_them(hair):
+    strands, cells = hair
+    image = _mirror(_input(strands))
+    dense = grid_scalp(96, 96, BUST)
+    dcells = np.flatnonzero(dense.mask.reshape(-1))
+    roots = dense.roots.reshape(-1, 3)[dcells]
+    # dense strands: each the nearest coarse strand moved to its root
+    near = np.argmin(((roots[:, None] - strands[None, :, 0]) ** 2).sum(-1), axis=1)
+    dstrands = (strands[near] - strands[near, :1] + roots[:, None]).astype(np.float32)
+    plan = fit.plan_guides(96, 96, dcells, fit.FitParams())
+    assert 800 < len(plan.strands) < 1024
+    out = fit.fit_strands(dstrands, 96, 96, dcells, image, VIEW, BUST)
+    before = fit.reprojection(dstrands, image, VIEW, BUST)["orientation_deg"]
+    assert fit.reprojection(out, image, VIEW, BUST)["orientation_deg"] < before - 5
+
+
+def test_fitted_answer_is_outside_the_bust(hair):
+    strands, cells = hair
+    answer = _final(strands, cells, _mirror(_input(strands)))
+    assert not BUST.inside(answer[:, 1:].reshape(-1, 3)).any()
+
+
+# ---------------------------------------------------------------------- API
+@pytest.mark.parametrize(
+    ("view", "fragment"),
+    [
+        ("0,0,0,0,0,5", "view.tz"),
+        ('{"ry": 500}', "view.ry"),
+        ('{"rx": "a"}', "view.rx"),
+        ("1,2,3", "6 comma-separated"),
+        ('{"yaw": 1}', "'yaw'"),
+        ("0,0,0,nan,0,0", "view.tx"),
+    ],
+)
+def test_bad_view_is_refused_naming_the_component(client, orientation_png, view, fragment):
+    r = client.post("/reconstruct", **upload(orientation_png, view=view))
+    assert_error(r, 422, "invalid_parameter", fragment)
+
+
+def test_view_is_used_and_returned(client, orientation_png):
+    r = client.post("/reconstruct", **upload(orientation_png, view="5,-20,0,0.01,0.02,-0.2"))
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["fit"] is True
+    assert body["view"] == {"rx": 5, "ry": -20, "rz": 0, "tx": 0.01, "ty": 0.02, "tz": -0.2,
+                            "source": "form"}  # fmt: skip
+    assert r.headers["x-view"] == "5,-20,0,0.01,0.02,-0.2"
+    assert "fit;dur=" in r.headers["server-timing"]
+    assert body["timings"]["fit"] >= 0
+
+
+def test_view_is_estimated_without_the_field(client, orientation_png):
+    r = client.post("/reconstruct", **upload(orientation_png))
+    assert r.status_code == 200, r.text
+    view = r.json()["view"]
+    assert view["source"] == "label"
+    assert -90 <= view["ry"] <= 90 and -0.7 <= view["tz"] <= 0.2
+
+
+def test_fit_false_is_the_unfitted_answer(client, orientation_png):
+    from service import pipeline
+    from service.inference.work import StrandJob, run_batch
+    from service.preprocess import orientation_upload
+
+    r = client.post("/reconstruct", **upload(orientation_png, fit=False, strands=500))
+    assert r.status_code == 200, r.text
+    assert r.json()["fit"] is False and r.json()["view"] is None
+    assert "fit" not in r.json()["timings"]
+    runtime = client.app.state.runtime
+    grid = runtime.grids(500)
+    out = run_batch(
+        runtime.model, [StrandJob(image=orientation_upload(orientation_png), grid=grid)]
+    )
+    expected = pipeline.strands_json(pipeline.finish(runtime, out[0], grid, True))
+    assert np.array_equal(np.asarray(r.json()["strands"], np.float32), expected)
+
+
+def test_fitted_answer_differs_and_stays_outside_the_bust(client):
+    from svc_helpers import orientation_image
+
+    image = orientation_image(3, hair_box=(20, 200, 30, 226))
+    png = png_bytes(image)
+    on = client.post("/reconstruct", **upload(png, view="0,0,0,0,0,-0.25"))
+    off = client.post("/reconstruct", **upload(png, view="0,0,0,0,0,-0.25", fit=False))
+    a, b = np.asarray(on.json()["strands"]), np.asarray(off.json()["strands"])
+    assert not np.array_equal(a, b)
+    assert not Bust().inside(a[:, 1:].reshape(-1, 3)).any()
+
+
+def test_interpolate_images_take_fit(client, orientation_png, orientation_png_b):
+    files = [("images", ("a.png", orientation_png, "image/png")),
+             ("images", ("b.png", orientation_png_b, "image/png"))]  # fmt: skip
+    data = {"input": "orientation", "steps": "3", "strands": "300", "fit": "true"}
+    r = client.post("/interpolate", files=files, data=data)
+    assert r.status_code == 200, r.text
+    assert "fit" in r.json()["timings"]
+    r = client.post("/interpolate", files=files, data={**data, "fit": "false"})
+    assert r.status_code == 200, r.text
+    assert "fit" not in r.json()["timings"]

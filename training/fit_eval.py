@@ -1,0 +1,141 @@
+"""The fitting stage measured on test shards, with and without it (issue 13).
+
+For every (hairstyle, view) sample the service's own model (onnxruntime) and
+reconstruction (`service.reconstruct`) answer at 32×32 (the grid's valid cells), once
+unfitted and once fitted in the sample's own view (`views` of the shard), and:
+
+    iou : silhouette IoU of the answer's strands drawn in that view as training renders
+        draw them (z-buffered segments, only hair in front of the body, 3×3 close) and
+        the input's hair label;
+    orientation_deg : mean undirected angle between the drawn strands' directions and the
+        input's over the pixels both cover (HairStep's HairSale);
+    visible_m / invisible_m : Table 2's mean position error (metres, absolute points)
+        against the ground truth, split by the shard's SPEC §4 visibility.
+
+`fit_metrics(model_dir, data_dir)` returns the means (and per-sample lists);
+`fit_markdown(result)` writes them as a table.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hairnet.camera import View
+from hairnet.render import body_depth
+from hairnet.scalp import grid_scalp
+
+BATCH = 8
+
+
+def _label_snapped(images: np.ndarray) -> np.ndarray:
+    """(N, 3, 256, 256) uint8 shard images → float32 SPEC §5 inputs, the label snapped to
+    {0, 0.5, 1} as `hairnet.orientation.from_bgr8` snaps an upload's."""
+    x = images.astype(np.float32) / 255.0
+    red = x[:, 2]
+    x[:, 2] = np.select([red > 0.75, red > 0.25], [1.0, 0.5], 0.0)
+    return x
+
+
+def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -> dict:
+    """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on.
+
+    returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
+        "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
+    """
+    from service.inference.model import HairNetModel
+    from service.reconstruct import fit, refine
+
+    from .data import ShardDataset
+
+    model = HairNetModel.load(model_dir, intra_op_threads=2)
+    bust, scalp = model.bust, model.scalp
+    probe = ShardDataset(data_dir, split="all", max_hairstyles=1)
+    views_per = probe.n_views
+    hairstyles = None if max_samples is None else max(1, -(-max_samples // views_per))
+    ds = ShardDataset(data_dir, split="all", max_hairstyles=hairstyles)
+    truth_roots = grid_scalp(bust=bust).roots.reshape(-1, 3)
+    valid = np.flatnonzero(scalp.mask.reshape(-1))
+    roots = scalp.roots.reshape(-1, 3)[valid].astype(np.float32)
+    side = scalp.mask.shape[0]
+    params, fparams = refine.RefineParams(), fit.FitParams()
+    plan = fit.plan_guides(side, side, valid, fparams)
+    samples = [(h, v) for h in range(ds.n_hairstyles) for v in range(ds.n_views)]
+    samples = samples[:max_samples] if max_samples is not None else samples
+    per = {m: {k: [] for k in ("iou", "orientation_deg", "visible_m", "invisible_m")}
+           for m in ("off", "on")}  # fmt: skip
+    fit_s = []
+    for start in range(0, len(samples), BATCH):
+        chunk = samples[start : start + BATCH]
+        raw = np.stack([ds.images[h, v] for h, v in chunk])
+        net_in = raw.astype(np.float32) / 255.0  # what training feeds the network
+        inputs = _label_snapped(raw)
+        positions, curvatures = model.strand_decode(model.decode(model.encode(net_in)))
+        for g, (h, v) in enumerate(chunk):
+            pos = positions[g].reshape(positions.shape[1], -1)
+            curv = curvatures[g].reshape(curvatures.shape[1], -1)
+            view = View.from_array(ds.views[h, v])
+            image = inputs[g]
+            truth = ds.offsets[h].astype(np.float32)  # (100, 3, 32, 32)
+            truth = truth.reshape(truth.shape[0], 3, -1).transpose(2, 0, 1)[valid]
+            truth = truth + truth_roots[valid][:, None, :]
+            seen = ds.unpack_visibility(h, v).reshape(truth.shape[1], -1).T[valid]
+            body = body_depth(view, bust)
+            for mode in ("off", "on"):
+                shift = None
+                if mode == "on":
+                    t0 = time.perf_counter()
+                    guides = refine.absolute(pos, roots, valid, plan.strands)
+                    c = fit.change(plan, guides, image, view, bust, fparams)
+                    shift = (c.index, c.rows)
+                    fit_s.append(time.perf_counter() - t0)
+                strands = refine.reconstruct(
+                    pos, curv, roots, bust, params, phase_seed=valid, cells=valid, shift=shift
+                )
+                rep = fit.reprojection(strands, image, view, bust, body)
+                dist = np.linalg.norm(strands - truth, axis=-1)
+                out = per[mode]
+                out["iou"].append(rep["iou"])
+                out["orientation_deg"].append(rep["orientation_deg"])
+                out["visible_m"].append(float(dist[seen].mean()) if seen.any() else np.nan)
+                out["invisible_m"].append(float(dist[~seen].mean()) if (~seen).any() else np.nan)
+    means = {m: {k: float(np.nanmean(x)) for k, x in d.items()} for m, d in per.items()}
+    return {
+        "samples": len(samples),
+        "model": str(model_dir),
+        "data": str(data_dir),
+        "off": means["off"],
+        "on": means["on"],
+        "per_sample": per,
+        "fit_ms": 1000.0 * float(np.mean(fit_s)) if fit_s else 0.0,
+    }
+
+
+def fit_markdown(result: dict) -> str:
+    """`fit_metrics`' means as a Markdown table (fit off / on)."""
+    rows = [
+        ("silhouette IoU", "iou", "{:.3f}"),
+        ("orientation error (°)", "orientation_deg", "{:.1f}"),
+        ("visible position error (cm)", "visible_m", "{:.2f}"),
+        ("invisible position error (cm)", "invisible_m", "{:.2f}"),
+    ]
+    lines = [
+        f"Fitting on {result['samples']} test samples ({result['data']}, model "
+        f"{result['model']}); fitting stage {result['fit_ms']:.1f} ms a sample (32×32).",
+        "",
+        "| metric | fit off | fit on |",
+        "| --- | ---: | ---: |",
+    ]
+    for label, key, fmt in rows:
+        scale = 100.0 if key.endswith("_m") else 1.0
+        off, on = result["off"][key] * scale, result["on"][key] * scale
+        lines.append(f"| {label} | {fmt.format(off)} | {fmt.format(on)} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # python -m training.fit_eval MODEL DATA [N]
+    import sys
+
+    r = fit_metrics(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else None)
+    print(fit_markdown(r))
