@@ -1,0 +1,104 @@
+"""The fitting stage on photos: reprojection with and without it, and what it costs.
+
+    python -m bench.fit [--model DIR] [--photos tests/data] [-n 20]
+
+For every photo (JPEG/PNG) in --photos: the service's preprocessing (its own
+orientation image and head-pose view), the network at 1K strands, the answer unfitted
+and fitted, and the reprojection of each in that view against the photo's own hair
+region (silhouette IoU, orientation error in degrees: `service.reconstruct.fit.
+reprojection`). Then, on the first photo, the latency of the reconstruction stage with
+fit off and on at 1K and 9K strands in the same run (median of -n runs; the fitting
+stage alone in the `fit` column), in process on this machine's cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from bench._common import model_dir
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default=None)
+    p.add_argument("--photos", default="tests/data")
+    p.add_argument("-n", type=int, default=20, help="timed runs per density and mode")
+    a = p.parse_args()
+
+    import numpy as np
+
+    from service import pipeline
+    from service.inference.model import HairNetModel
+    from service.inference.work import StrandJob, run_batch
+    from service.preprocess import preprocess
+    from service.reconstruct import fit
+    from service.reconstruct.density import GridCache
+    from service.runtime import Runtime
+    from service.settings import Settings
+
+    folder = model_dir(a.model)
+    model = HairNetModel.load(folder, intra_op_threads=2)
+    grids = GridCache(model.bust, model.scalp)
+    settings = Settings(model_dir=folder)
+    runtime = Runtime(settings, model, None, grids, None, pipeline_params(), {})
+    fit.warm_up()
+    photos = sorted(x for x in Path(a.photos).iterdir() if x.suffix.lower() in (".jpg", ".png"))
+    print(f"model {folder}; {len(photos)} photos in {a.photos}")
+    print(f"{'photo':24} {'IoU off':>8} {'IoU on':>8} {'ori off':>8} {'ori on':>8}")
+    first = None
+    for path in photos:
+        result = preprocess(path.read_bytes())
+        image, view = np.ascontiguousarray(result.image, np.float32), result.view
+        first = first or (image, view)
+        grid = grids(1024)
+        out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
+        target = pipeline.FitTarget(image, view)
+        off = pipeline.finish(runtime, out, grid, True)
+        on = pipeline.finish(
+            runtime, out, grid, True, pipeline.fit_change(runtime, out, grid, target)
+        )
+        r_off = fit.reprojection(off, image, view, model.bust)
+        r_on = fit.reprojection(on, image, view, model.bust)
+        print(
+            f"{path.name:24} {r_off['iou']:>8.3f} {r_on['iou']:>8.3f} "
+            f"{r_off['orientation_deg']:>8.1f} {r_on['orientation_deg']:>8.1f}"
+        )
+    if first is None:
+        return
+    image, view = first
+    target = pipeline.FitTarget(image, view)
+    print(f"\nlatency, median of {a.n} (ms): reconstruct = fit + finish; fit off / on")
+    print(f"{'strands':>8} {'off':>8} {'on':>8} {'fit':>8} {'added':>8}")
+    for count in (1024, 9000):
+        grid = grids(count)
+        out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
+        t_off, t_on, t_fit = [], [], []
+        for _ in range(a.n):
+            t0 = time.perf_counter()
+            pipeline.finish(runtime, out, grid, True)
+            t1 = time.perf_counter()
+            change = pipeline.fit_change(runtime, out, grid, target)
+            t2 = time.perf_counter()
+            pipeline.finish(runtime, out, grid, True, change)
+            t3 = time.perf_counter()
+            t_off.append(t1 - t0)
+            t_on.append(t3 - t1)
+            t_fit.append(t2 - t1)
+        off, on = statistics.median(t_off) * 1e3, statistics.median(t_on) * 1e3
+        print(
+            f"{count:>8} {off:>8.1f} {on:>8.1f} {statistics.median(t_fit) * 1e3:>8.1f} "
+            f"{on - off:>8.1f}"
+        )
+
+
+def pipeline_params():
+    from service.reconstruct.refine import RefineParams
+
+    return RefineParams()
+
+
+if __name__ == "__main__":
+    main()
