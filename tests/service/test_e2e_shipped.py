@@ -67,9 +67,9 @@ def test_formats(shipped, png, fmt):
 
 def test_interpolation_end_points(shipped, png):
     # refine off: a curl threshold must not flip on batch-size rounding (1 vs 3 frames)
-    a = shipped.post("/reconstruct", **upload(png, strands=200, refine=False)).json()
+    a = shipped.post("/reconstruct", **upload(png, strands=200, refine=False, fit=False)).json()
     other = png_bytes(orientation_image(5))
-    b = shipped.post("/reconstruct", **upload(other, strands=200, refine=False)).json()
+    b = shipped.post("/reconstruct", **upload(other, strands=200, refine=False, fit=False)).json()
     body = {"latents": [a["latent"], b["latent"]], "steps": 3, "strands": 200, "refine": False}
     frames = shipped.post("/interpolate", json=body).json()["frames"]
     np.testing.assert_allclose(frames[0]["strands"], a["strands"], atol=1e-3)
