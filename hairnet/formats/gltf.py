@@ -11,7 +11,15 @@ glTF has no curve primitive, so the hairstyle is **one indexed LINES primitive**
   UNSIGNED_INT only for indices (validator: MESH_PRIMITIVE_ATTRIBUTES_ACCESSOR_UNSIGNED_INT)
   and wants every attribute element 4-byte aligned (MESH_PRIMITIVE_ACCESSOR_UNALIGNED), so
   a uint16 would take 4 bytes anyway; float32 is exact for indices below 2^24 (16.7 M);
-- the mesh's ``extras`` carry ``strand_count`` and ``points_per_strand`` (and ``units``).
+  it is the groom's `groom_id`;
+- with a `Groom` (`hairnet.formats.groom`, docs/GROOM.md), per vertex, the strand's value
+  repeated on each of its points, as glTF has no per-primitive attributes:
+  ``_GROOM_ROOT_UV`` (VEC2 unsigned short normalised: scalp (u, v), 1/65535 steps, 4
+  bytes a vertex), ``_GROOM_GUIDE`` (SCALAR float32, 1 guide, 0 interpolated) and
+  ``_GROOM_WIDTH`` (SCALAR float32, metres, root-to-tip taper); the groom's colours go
+  to ``COLOR_0``. They add 12 bytes a point (36 MB at 30,000 × 100);
+- the mesh's ``extras`` carry ``strand_count`` and ``points_per_strand`` (and ``units``),
+  and with a groom ``groom``: the Alembic names of the attributes above.
 
 The optional bust is a second node ``bust`` with its own mesh: one TRIANGLES primitive with
 POSITION, NORMAL and uint32 indices. glTF's frame is y up, +z forward, metres: the SPEC §1
@@ -34,8 +42,9 @@ from typing import Any
 import numpy as np
 
 from ._strands import bounds, dense
+from .groom import ROOT_WIDTH, TIP_WIDTH, VERSION, Groom, taper
 
-__all__ = ["dumps", "line_indices", "loads", "read", "read_glb", "write"]
+__all__ = ["dumps", "line_indices", "loads", "loads_groom", "read", "read_glb", "write"]
 
 _GLB_MAGIC = b"glTF"
 _JSON_CHUNK = 0x4E4F534A  # "JSON"
@@ -137,6 +146,9 @@ def dumps(
     bust_mesh: Any = None,
     colors: np.ndarray | None = None,
     strand_ids: bool = True,
+    groom: Groom | None = None,
+    root_width: float = ROOT_WIDTH,
+    tip_width: float = TIP_WIDTH,
 ) -> bytes:
     """Encode strands (and optionally the bust) as one GLB.
 
@@ -147,6 +159,9 @@ def dumps(
     colors : None (the material's dark brown), (3,) or (4,) one colour for all hair,
         (n, 3|4) per strand, or (n, p, 3|4) per point; linear RGB(A) in [0, 1]
     strand_ids : add the `_STRAND_ID` vertex attribute
+    groom : None, or the strands' `Groom`: adds the `_GROOM_*` attributes; its colours
+        are used when `colors` is None
+    root_width, tip_width : metres, the `_GROOM_WIDTH` taper (with a groom only)
     returns : GLB bytes
     """
     points = dense(strands)
@@ -156,6 +171,10 @@ def dumps(
     if n * p >= 2**32 - 1:
         raise ValueError("too many points for uint32 indices")
 
+    if groom is not None:
+        groom.check(n, p)
+        if colors is None:
+            colors = groom.colors
     b = _Builder()
     hair_color = list(HAIR_COLOR)
     attributes = {"POSITION": b.add(points.reshape(n * p, 3), "VEC3", _ARRAY_BUFFER, min_max=True)}
@@ -172,6 +191,27 @@ def dumps(
     if strand_ids:
         ids = np.repeat(np.arange(n, dtype=np.float32), p)
         attributes["_STRAND_ID"] = b.add(ids, "SCALAR", _ARRAY_BUFFER)
+    extras: dict[str, Any] = {"strand_count": n, "points_per_strand": p, "units": "metres"}
+    if groom is not None:
+        uv = np.rint(groom.root_uv.astype(np.float64) * 65535.0).astype(np.uint16)
+        attributes["_GROOM_ROOT_UV"] = b.add(
+            np.repeat(uv, p, axis=0), "VEC2", _ARRAY_BUFFER, normalized=True
+        )
+        guide = np.repeat(groom.guide.astype(np.float32), p)
+        attributes["_GROOM_GUIDE"] = b.add(guide, "SCALAR", _ARRAY_BUFFER)
+        widths = taper(np.full(n, p), root_width, tip_width)
+        attributes["_GROOM_WIDTH"] = b.add(widths, "SCALAR", _ARRAY_BUFFER)
+        extras["groom"] = {
+            "version": list(VERSION),
+            "attributes": {
+                "groom_id": "_STRAND_ID" if strand_ids else None,
+                "groom_root_uv": "_GROOM_ROOT_UV",
+                "groom_guide": "_GROOM_GUIDE",
+                "groom_width": "_GROOM_WIDTH",
+                "groom_color": "COLOR_0" if "COLOR_0" in attributes else None,
+            },
+            "guides": int(groom.guide.sum()),
+        }
     indices = b.add(line_indices(n, p), "SCALAR", _ELEMENT_ARRAY_BUFFER)
 
     materials = [
@@ -190,7 +230,7 @@ def dumps(
             "primitives": [
                 {"attributes": attributes, "indices": indices, "mode": _LINES, "material": 0}
             ],
-            "extras": {"strand_count": n, "points_per_strand": p, "units": "metres"},
+            "extras": extras,
         }
     ]
     nodes: list[dict[str, Any]] = [{"name": "hair", "mesh": 0}]
@@ -405,6 +445,36 @@ def _hair_from(gltf: dict[str, Any], binary: memoryview) -> np.ndarray:
     if not np.isfinite(positions).all():
         raise ValueError("GLB hair POSITION contains NaN or infinite values")
     return np.ascontiguousarray(positions, np.float32).reshape(n, p, 3)
+
+
+def loads_groom(data: bytes) -> dict[str, np.ndarray]:
+    """The groom attributes of a GLB written by `dumps` with a groom, by Alembic name.
+
+    returns : groom_id (n,) int64, groom_root_uv (n, 2) float32, groom_guide (n,) bool
+        (each strand's root vertex), groom_width (n, p) float32 metres; the ones present
+    """
+    gltf, binary = read_glb(data)
+    mesh = next(m for m in gltf.get("meshes", []) if "groom" in (m.get("extras") or {}))
+    n, p = int(mesh["extras"]["strand_count"]), int(mesh["extras"]["points_per_strand"])
+    attributes = mesh["primitives"][0]["attributes"]
+    out: dict[str, np.ndarray] = {}
+    for name, key in mesh["extras"]["groom"]["attributes"].items():
+        if key is None or key == "COLOR_0":
+            continue
+        acc = gltf["accessors"][attributes[key]]
+        values = _accessor(gltf, binary, attributes[key], key).astype(np.float32)
+        if acc.get("normalized"):
+            values = values / np.float32(np.iinfo(_DTYPES[acc["componentType"]]).max)
+        values = values.reshape(n, p, -1)
+        if name == "groom_width":
+            out[name] = values[..., 0]
+        elif name == "groom_root_uv":
+            out[name] = values[:, 0, :]
+        elif name == "groom_guide":
+            out[name] = values[:, 0, 0] > 0.5
+        else:
+            out[name] = values[:, 0, 0].astype(np.int64)
+    return out
 
 
 def read(path: str | Path) -> np.ndarray:

@@ -7,7 +7,13 @@ The stage, as DCC tools (Houdini, Blender, Maya, Omniverse) read hair::
                           curveVertexCounts (n,) int, points (sum p_i,) point3f in metres,
                           widths (sum p_i,) float, vertex interpolation: a linear taper
                           from `root_width` at the root to `tip_width` at the tip,
-                          extent, constant displayColor
+                          extent, constant displayColor; groom primvars
+                          (`hairnet.formats.groom`, docs/GROOM.md):
+                          groom_id (uniform int), groom_width (vertex float,
+                          = widths), groom_root_uv (uniform texCoord2f) and
+                          groom_guide (uniform int) when a `Groom` is given,
+                          groom_color (uniform or vertex color3f) with colours,
+                          groom_version_major/minor (constant int)
     /Hairstyle/Bust       Mesh (optional): the bust's triangles, subdivisionScheme none
 
 Stage metadata: upAxis Y and metersPerUnit 1, which is the SPEC §1 frame, so no transform.
@@ -30,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from ._strands import Strands, bounds, flatten, point_fraction, split
+from ._strands import Strands, bounds, flatten, split
+from .groom import ROOT_WIDTH, TIP_WIDTH, VERSION, Groom, taper
 
 __all__ = ["dumps", "loads", "read", "write"]
 
@@ -44,9 +51,10 @@ SKIN_COLOR = (0.80, 0.62, 0.52)
 def dumps(
     strands: Strands,
     binary: bool = True,
-    root_width: float = 1e-4,
-    tip_width: float = 2e-5,
+    root_width: float = ROOT_WIDTH,
+    tip_width: float = TIP_WIDTH,
     bust_mesh: Any = None,
+    groom: Groom | None = None,
 ) -> bytes:
     """Encode strands as a USD layer.
 
@@ -56,9 +64,10 @@ def dumps(
     root_width, tip_width : strand diameter at the root and at the tip, metres
     bust_mesh : None, or a triangle mesh (`vertices` (m, 3), `faces` (k, 3)), metres, such
         as `hairnet.bust.Bust().mesh()`
+    groom : None, or the strands' `Groom` (root uv, guide flags, optional colours)
     returns : the layer's bytes
     """
-    from pxr import Gf, Usd, UsdGeom, Vt
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     counts, points = flatten(strands)
     if len(counts) == 0:
@@ -68,10 +77,9 @@ def dumps(
             f"USD linear curves need at least 2 points; strand {int(np.argmin(counts))} has "
             f"{int(counts.min())} (bald roots cannot be stored)"
         )
-    if not (np.isfinite([root_width, tip_width]).all() and min(root_width, tip_width) >= 0):
-        raise ValueError("root_width and tip_width must be finite and non-negative")
-    t = point_fraction(counts)
-    widths = (root_width + (tip_width - root_width) * t).astype(np.float32)  # (sum p_i,)
+    widths = taper(counts, root_width, tip_width)  # (sum p_i,) metres
+    if groom is not None:
+        groom.check(len(counts), int(counts[0]) if (counts == counts[0]).all() else None)
 
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -90,9 +98,15 @@ def dumps(
     lo, hi = bounds(points)
     lo, hi = lo - half, hi + half
     curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
-    curves.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
-        Vt.Vec3fArray([Gf.Vec3f(*HAIR_COLOR)])
-    )
+    _groom_primvars(UsdGeom.PrimvarsAPI(curves), len(counts), widths, groom, Sdf, UsdGeom, Vt)
+    colors = None if groom is None else groom.colors
+    if colors is None:
+        curves.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
+            Vt.Vec3fArray([Gf.Vec3f(*HAIR_COLOR)])
+        )
+    else:
+        scope = UsdGeom.Tokens.uniform if colors.ndim == 2 else UsdGeom.Tokens.vertex
+        curves.CreateDisplayColorPrimvar(scope).Set(Vt.Vec3fArray.FromNumpy(colors.reshape(-1, 3)))
 
     if bust_mesh is not None:
         vertices = np.ascontiguousarray(bust_mesh.vertices, np.float32)
@@ -120,6 +134,31 @@ def dumps(
             raise RuntimeError(f"USD export to {path} failed")
         del stage  # release the in-memory layer before the folder goes
         return path.read_bytes()
+
+
+def _groom_primvars(api, n: int, widths: np.ndarray, groom: Groom | None, Sdf, UsdGeom, Vt):
+    """The `groom_*` primvars of the hair curves (module docstring)."""
+    uniform, vertex, constant = (
+        UsdGeom.Tokens.uniform,
+        UsdGeom.Tokens.vertex,
+        UsdGeom.Tokens.constant,
+    )
+    names = Sdf.ValueTypeNames
+    api.CreatePrimvar("groom_version_major", names.Int, constant).Set(VERSION[0])
+    api.CreatePrimvar("groom_version_minor", names.Int, constant).Set(VERSION[1])
+    ids = Vt.IntArray.FromNumpy(np.arange(n, dtype=np.int32))
+    api.CreatePrimvar("groom_id", names.IntArray, uniform).Set(ids)
+    api.CreatePrimvar("groom_width", names.FloatArray, vertex).Set(Vt.FloatArray.FromNumpy(widths))
+    if groom is None:
+        return
+    uv = Vt.Vec2fArray.FromNumpy(groom.root_uv)
+    api.CreatePrimvar("groom_root_uv", names.TexCoord2fArray, uniform).Set(uv)
+    guide = Vt.IntArray.FromNumpy(groom.guide.astype(np.int32))
+    api.CreatePrimvar("groom_guide", names.IntArray, uniform).Set(guide)
+    if groom.colors is not None:
+        scope = uniform if groom.colors.ndim == 2 else vertex
+        colors = Vt.Vec3fArray.FromNumpy(groom.colors.reshape(-1, 3))
+        api.CreatePrimvar("groom_color", names.Color3fArray, scope).Set(colors)
 
 
 def loads(data: bytes) -> list[np.ndarray]:

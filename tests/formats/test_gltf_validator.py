@@ -68,3 +68,18 @@ def test_validator_reports_errors(tmp_path):
     rc, report = validate(path)
     assert rc == 1 and report["errors"] >= 1
     assert any(m["code"] == "ACCESSOR_MAX_MISMATCH" for m in report["messages"])
+
+
+def test_groom_glb_is_valid(tmp_path):
+    """The `_GROOM_*` attributes keep the GLB valid: 0 errors, 0 warnings."""
+    from hairnet.formats.groom import Groom
+
+    n = 40
+    rng = np.random.default_rng(1)
+    groom = Groom.of(rng.random((n, 2)), np.arange(n) % 3 == 0, rng.random((n, 3)))
+    path = tmp_path / "groom.glb"
+    path.write_bytes(gltf.dumps(make_strands(n, 100), bust_mesh=Bust().mesh(), groom=groom))
+    rc, report = validate(path)
+    assert report["errors"] == 0, report["messages"]
+    assert report["warnings"] == 0, report["messages"]
+    assert rc == 0
