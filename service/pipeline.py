@@ -397,13 +397,18 @@ def export(
     grid: StrandGrid,
     bust: bool,
 ) -> bytes:
-    """Strands → file bytes in a binary format (every format but json)."""
+    """Strands → file bytes in a binary format (every format but json). GLB and USD
+    carry the groom attributes (`hairnet.formats.groom`): root (u, v) and guide flag of
+    each strand from its grid cell, widths tapering to the tip."""
     f = runtime.formats[fmt]
     mesh = runtime.bust_mesh() if bust else None
     if fmt == "npz":
         return f.dumps(strands, roots=grid.roots, latent=latent.astype(np.float32))
     if fmt in ("glb", "usd"):
-        return f.dumps(strands, bust_mesh=mesh)
+        from hairnet.formats.groom import Groom
+
+        groom = Groom.of(grid.root_uv(), grid.guides())
+        return f.dumps(strands, bust_mesh=mesh, groom=groom)
     return f.dumps(strands)
 
 

@@ -43,6 +43,30 @@ class StrandGrid:
     def count(self) -> int:
         return len(self.cells)
 
+    def root_uv(self) -> np.ndarray:
+        """Scalp (u, v) of every strand's cell centre (SPEC §2). returns : (n, 2) float32"""
+        row, col = np.divmod(self.cells, self.width)
+        return np.stack([(col + 0.5) / self.width, (row + 0.5) / self.height], 1).astype(np.float32)
+
+    def guides(self) -> np.ndarray:
+        """Which strands are guides (the groom's `groom_guide`). returns : (n,) bool
+
+        Grids no finer than the decoder's 32×32 decode every strand from its own feature
+        cell: all are guides. On finer grids the guide of a 32×32 cell is the strand
+        nearest its centre (the rule of `fit.plan_guides`); the rest are interpolated.
+        """
+        if max(self.height, self.width) <= GRID:
+            return np.ones(self.count, bool)
+        uv = self.root_uv().astype(np.float64) * GRID - 0.5  # decoder-cell coordinates
+        cell = np.clip(np.round(uv), 0, GRID - 1)
+        dist = ((uv - cell) ** 2).sum(axis=1)
+        flat = (cell[:, 1] * GRID + cell[:, 0]).astype(np.int64)
+        order = np.lexsort((dist, flat))  # per decoder cell, nearest first
+        first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+        guide = np.zeros(self.count, bool)
+        guide[first] = True
+        return guide
+
 
 def grid_side(strands: int, valid_fraction: float) -> int:
     """First guess of H = W for `strands` valid cells."""
