@@ -15,7 +15,7 @@ serve bench: export MALLOC_MMAP_THRESHOLD_ = 268435456
 serve bench: export MALLOC_TRIM_THRESHOLD_ = 1073741824
 
 .PHONY: serve test setup setup-dev web validator browser lint pytest openapi data train \
-        export evaluate montage bench podman-smoke clean
+        export evaluate montage bench podman-smoke blender-addon blender-check clean
 
 # ------------------------------------------------------------------ environments
 $(VENV)/.runtime: pyproject.toml
@@ -95,6 +95,17 @@ bench: setup-dev
 
 podman-smoke:
 	bash .ci/podman-smoke.sh
+
+# the Blender add-on as an installable zip (README, "For artists"), and its CI check
+blender-addon:
+	mkdir -p build
+	$(PYTHON) -c "import pathlib, zipfile; z = zipfile.ZipFile('build/hairnet_blender.zip', 'w'); \
+	    [z.write(f, f.relative_to('tools/blender')) for f in \
+	     sorted(pathlib.Path('tools/blender/hairnet_blender').glob('*.py'))]"
+	@echo build/hairnet_blender.zip
+
+blender-check:
+	bash .ci/blender-check.sh
 
 clean:
 	rm -rf $(VENV) web/dist web/node_modules tools/gltf-validator/node_modules
