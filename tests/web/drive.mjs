@@ -170,6 +170,11 @@ async function main() {
     await page.waitForFunction(() => !window.hairnet.state.busy);
     result.steps.push(step);
 
+    // the first hairstyle without fitting: the blend at t = 0 decodes its latent code, which
+    // carries no fitting, and must give back exactly this picture
+    await page.evaluate(() => { document.querySelector('.advanced').open = true; });
+    await page.uncheck('#fit');
+
     step = 'reconstruct-1'; // first answer 503 busy: the page says so and retries by itself
     await page.route('**/reconstruct', (route) => route.fulfill({
       status: 503, contentType: 'application/json', headers: { 'Retry-After': '1' },
@@ -196,7 +201,8 @@ async function main() {
     result.downloads = [await download(page, 'glb'), await download(page, 'data')];
     result.steps.push(step);
 
-    step = 'reconstruct-2';
+    step = 'reconstruct-2'; // fitted, as the page does by default
+    await page.check('#fit');
     await reconstruct(page, cfg.portraits[1]);
     result.stats_2 = await page.textContent('#stats');
     await page.waitForSelector('#blend2:not([hidden])', { timeout: 5000 });

@@ -8,7 +8,9 @@ waits for the 3D view after each, moves the blend slider and saves canvas pixels
 module checks them:
 
 - the 3D view with hair differs from the empty scene, and from the same view without hair;
-- the blend at t = 0 and t = 1 differ, t = 0 reproduces the first hairstyle;
+- the blend at t = 0 and t = 1 differ, t = 0 reproduces the first hairstyle (reconstructed
+  with "Fit the strands to the photo" off: a latent code carries no fitting; the second
+  one is fitted, as by default);
 - the preprocessing image shows up, and the page logs no JavaScript error;
 - errors read in plain words: a photo without a face (the real service), a file too large
   and a busy service (answers the driver simulates), the last one retried by itself;
@@ -335,12 +337,15 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     assert (shots / "web-client.png").stat().st_size > 10_000
     assert (shots / "web-mask-editor.png").stat().st_size > 5_000
 
-    # strands over the photo: a picture of the photo's own size (Grace Hopper, 512×600)
+    # strands over the photo: the service's picture of them when it draws one (the SPEC crop,
+    # 512×512), else its pose overlay (the photo's own size, Grace Hopper 512×600)
     over = result["over_photo"]
     assert over["key"] in ("strands_over_photo", "strands_over_input", "overlay"), over
     if "strands_over_photo" in over["keys"]:
         assert over["key"] == "strands_over_photo"
-    assert (over["width"], over["height"]) == (512, 600), over
+        assert over["width"] >= 256 and over["height"] >= 256, over
+    else:
+        assert (over["width"], over["height"]) == (512, 600), over
 
     _check_sent_mask(out, result)
 

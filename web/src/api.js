@@ -177,12 +177,12 @@ export class Api {
   }
 
   // POST /reconstruct. fields: { image: File, mask?: File, strands, format, refine, debug,
-  // input, bust }.
+  // input, bust, fit }.
   reconstruct(fields, opts = {}) {
     const form = new FormData();
     form.append('image', fields.image, fields.image.name || 'portrait');
     if (fields.mask) form.append('mask', fields.mask, fields.mask.name || 'mask');
-    for (const k of ['strands', 'format', 'refine', 'debug', 'input', 'bust']) {
+    for (const k of ['strands', 'format', 'refine', 'debug', 'input', 'bust', 'fit']) {
       if (fields[k] !== undefined && fields[k] !== null) form.append(k, String(fields[k]));
     }
     const responseType = fields.format === 'json' || !fields.format ? 'json' : 'arraybuffer';

@@ -38,6 +38,7 @@ const STAGE_NAMES = {
   upsample: 'Density upsampling',
   strand_decoder: 'Strand decoder',
   model: 'Network',
+  fit: 'Fit to the photo',
   reconstruct: 'Refine strands',
   export: 'Export',
   total: 'Server total',
@@ -365,6 +366,7 @@ async function reconstruct(attempt = 0) {
     mask: painted ? await maskEditor.toFile() : state.mask,
     strands: strandsChoice(),
     refine: $('#refine').checked,
+    fit: $('#fit').checked,
     input: $('#orientation-input').checked ? 'orientation' : 'photo',
   };
   let res;
@@ -558,6 +560,8 @@ const DEBUG_VIEWS = {
   orientation: ['Orientation', 'Hair direction as colour (hue = angle) and the bust as label: what the network sees.'],
   overlay: ['Overlay', 'Face landmarks, head pose and the fitted bust over the photo.'],
   strands: ['Directions', 'The estimated 2D hair directions drawn as short strokes.'],
+  strands_over_photo: ['Strands · photo', 'The answer\'s strands drawn over the photo, as the estimated camera sees them.'],
+  strands_over_input: ['Strands · input', 'The answer\'s strands drawn over the network\'s input view.'],
   mask: ['Mask', 'The hair mask at the photo\'s own resolution.'],
   orientation_bgr8: ['Tool PNG', 'The 256×256 input as the official HairNet tools store it (blue, green = direction, red = label).'],
 };
