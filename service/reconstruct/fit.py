@@ -22,7 +22,8 @@ the view it was seen from:
    keeps the network's shape, moved by the last point's change faded out (smoothstep)
    over `fade` metres; (c) where the prediction ends with the field still inside the
    region: the strand goes on along the field at its last depth until the region's edge,
-   by at most `extend_fraction` of its length and `extend_max` metres. A guide seen only
+   by at most `extend_fraction` of its length and `extend_max` metres, and only over hair
+   no predicted strand covers (a layer that ends on other hair keeps its length). A guide seen only
    off the hair region is cut where it comes into view. Shortened strands keep at least
    `min_length`. The path is resampled to 100 points by arc length.
 4. **Blending.** The change (fitted − predicted, point by point) of a traced guide is
@@ -66,6 +67,7 @@ class FitParams:
     min_length: float = 0.01
     max_extra_steps: int = 200
     keep: float = 1.0
+    extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False
     blend_sigma: float = 1.0
     blend_radius: int = 2
@@ -187,10 +189,15 @@ def trace(
     k.visible_points(guides, px, depth, zbuf, cam, ell, params.tolerance, visible)
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
+    if params.extend_over_strands:
+        covered = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.bool_)
+    else:  # what the predicted strands cover, gaps between neighbours closed
+        seen = np.isfinite(zbuf).astype(np.uint8)
+        covered = cv2.morphologyEx(seen, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
     k.trace_strands(
         guides, px, depth, visible, cos_phi, sin_phi, hair, cam,
         FOCAL_PX, half, params.fade, params.extend_fraction, params.extend_max,
-        params.min_length, params.max_extra_steps, params.keep, fitted, traced,
+        params.min_length, params.max_extra_steps, params.keep, covered, fitted, traced,
     )  # fmt: skip
     return fitted, traced
 

@@ -205,6 +205,7 @@ def trace_strands(
     min_length,
     max_extra,
     keep,
+    covered,
     out,
     traced,
 ):
@@ -217,6 +218,9 @@ def trace_strands(
     extend_fraction, extend_max : cap on the length added (fraction of the strand; metres)
     min_length : metres a shortened strand keeps at least; max_extra : extension steps
     keep : weight of the predicted segment's direction against the field's (unit each)
+    covered : (S, S) bool pixels the predicted strands already cover; an extension stops
+        where it runs into them (it fills uncovered hair, it does not lengthen layers that
+        end under or over other strands); an all-False array extends to the region's edge
     writes out : (m, p, 3) float32 fitted strands (only where traced); traced : (m,) bool
     """
     m, p = depth.shape
@@ -295,6 +299,8 @@ def trace_strands(
                     nc, nr = c + step * tc, r + step * tr
                     if not _in_hair(hair, nc, nr):
                         break
+                    if _in_hair(covered, nc + 2.0 * tc, nr + 2.0 * tr):  # 2 px ahead
+                        break  # other strands cover it: this one ends where it ends
                     _back_project(cam, focal, half, nc, nr, d_end, path, k)
                     dx = path[k, 0] - path[k - 1, 0]
                     dy = path[k, 1] - path[k - 1, 1]
