@@ -8,59 +8,10 @@
 #   bash .ci/podman-smoke.sh            # env: HAIRNET_SMOKE_PORT (default 18000)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-ROOT=$(pwd)
 PORT=${HAIRNET_SMOKE_PORT:-18000}
-BASE=localhost/debian-py:bookworm
-IMAGE=localhost/hairnet:smoke
-CA=/etc/ssl/certs/ca-certificates.crt
-PY=${PYTHON:-$ROOT/.venv/bin/python}
-[ -x "$PY" ] || PY=python3
-log() { echo "[podman-smoke] $*" >&2; }
-
-# 1. podman, runc, debootstrap and the two settings this kernel needs
-if ! command -v podman >/dev/null || ! command -v runc >/dev/null \
-        || ! command -v debootstrap >/dev/null; then
-    log "installing podman, runc, debootstrap"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq podman runc debootstrap >/dev/null
-fi
-if ! grep -qs 'runtime = "runc"' /etc/containers/containers.conf; then
-    mkdir -p /etc/containers
-    printf '[containers]\ndefault_ulimits = []\n\n[engine]\nruntime = "runc"\n' \
-        > /etc/containers/containers.conf
-fi
-if ! command -v podman-compose >/dev/null; then
-    log "installing podman-compose"
-    "$PY" -m pip install -q podman-compose
-fi
-COMPOSE=$(command -v podman-compose || echo "$(dirname "$PY")/podman-compose")
-
-# 2. a local base image: Debian bookworm with python3 and venv (about 40 s)
-if ! podman image exists "$BASE"; then
-    MIRROR=$(awk '/^URIs:/ {print $2; exit}' /etc/apt/sources.list.d/debian.sources \
-             2>/dev/null || true)
-    MIRROR=${MIRROR:-http://deb.debian.org/debian}
-    ROOTFS=$(mktemp -d)
-    log "debootstrap $MIRROR → $BASE"
-    debootstrap --variant=minbase --include=python3,python3-venv,ca-certificates bookworm \
-        "$ROOTFS" "$MIRROR" >/dev/null
-    tar -C "$ROOTFS" -c . | podman import - "$BASE" >/dev/null
-    rm -rf "$ROOTFS"
-fi
-
-# 3. the model: the shipped one, else the dev model (built here, baked in the same way)
-MODEL=models/hairnet-v1
-if [ ! -f "$MODEL/model.json" ]; then
-    MODEL=build/podman-model
-    log "no models/hairnet-v1 yet: baking the dev model ($MODEL)"
-    "$PY" -m service.inference.devmodel "$MODEL" >/dev/null
-fi
-
-# 4. build (compose cannot mount the CA bundle into a build, so podman builds it)
-log "building $IMAGE"
-podman build -q -f docker/Dockerfile -t "$IMAGE" \
-    -v "$CA:$CA:ro" --build-arg PIP_CERT="$CA" \
-    --build-arg BASE="$BASE" --build-arg MODEL="$MODEL" . >/dev/null
+LOG_TAG=podman-smoke
+# 1–4: podman, the base image, the model, the image (shared with .ci/scale-fault.sh)
+source .ci/podman-build.sh
 
 # 5. up, wait for readiness, one portrait through the published port, down
 export HAIRNET_IMAGE=$IMAGE HAIRNET_PUBLISH_PORT=$PORT HAIRNET_BASE_IMAGE=$BASE \

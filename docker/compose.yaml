@@ -1,7 +1,10 @@
 # docker compose -f docker/compose.yaml up                 one replica on 127.0.0.1:8000
-# docker compose -f docker/compose.yaml --profile scale up several replicas behind nginx
-#                                                          on 127.0.0.1:8080
-# (podman-compose reads the same file; .ci/podman-smoke.sh runs it.)
+# docker compose -f docker/compose.yaml --profile scale up 3 replicas behind nginx on
+#                                                          127.0.0.1:8080 (docs/SERVICE.md,
+#                                                          "Scaling")
+# (podman-compose reads the same file; .ci/podman-smoke.sh runs the first, .ci/scale-fault.sh
+# the second.) In the `scale` profile `hairnet` is one of the replicas behind nginx, next to
+# HAIRNET_EXTRA_REPLICAS (default 2) copies of it in `hairnet-replica`.
 name: hairnet
 
 x-service: &service
@@ -42,14 +45,24 @@ services:
     <<: *service
     profiles: [scale]
     deploy:
-      replicas: ${HAIRNET_REPLICAS:-3}
+      mode: replicated          # podman-compose reads `replicas` only with this
+      replicas: ${HAIRNET_EXTRA_REPLICAS:-2}
 
+  # nginx resolves both names once, at its start: every replica must exist by then (each
+  # may still be loading: nginx skips a replica that refuses connections and retries it)
   lb:
-    image: ${HAIRNET_NGINX_IMAGE:-nginx:1.27-alpine}
+    build:
+      context: .
+      dockerfile: nginx.Dockerfile
+      args:
+        BASE: ${HAIRNET_BASE_IMAGE:-python:3.11-slim}
+    image: ${HAIRNET_LB_IMAGE:-localhost/hairnet-lb:latest}
     profiles: [scale]
-    depends_on:
-      hairnet-replica:
-        condition: service_healthy
-    volumes: ["./nginx.conf:/etc/nginx/nginx.conf:ro"]
-    ports: ["127.0.0.1:${HAIRNET_LB_PORT:-8080}:80"]
+    depends_on: [hairnet, hairnet-replica]
+    ports: ["127.0.0.1:${HAIRNET_LB_PORT:-8080}:8080"]
+    stop_signal: SIGQUIT        # graceful: requests in flight finish
+    stop_grace_period: 40s
     restart: unless-stopped
+    read_only: true
+    tmpfs: [/tmp]
+    security_opt: ["no-new-privileges:true"]
