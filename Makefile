@@ -15,7 +15,8 @@ serve bench: export MALLOC_MMAP_THRESHOLD_ = 268435456
 serve bench: export MALLOC_TRIM_THRESHOLD_ = 1073741824
 
 .PHONY: serve test setup setup-dev web validator browser lint pytest openapi data train \
-        export evaluate montage bench podman-smoke blender-addon blender-check clean
+        export evaluate montage bench podman-smoke scale-fault k8s-validate blender-addon \
+        blender-check clean
 
 # ------------------------------------------------------------------ environments
 $(VENV)/.runtime: pyproject.toml
@@ -95,6 +96,12 @@ bench: setup-dev
 
 podman-smoke:
 	bash .ci/podman-smoke.sh
+
+scale-fault:   # 3 replicas behind nginx (compose `scale` profile), faults under load
+	bash .ci/scale-fault.sh
+
+k8s-validate:  # deploy/kubernetes against the Kubernetes schemas
+	bash .ci/k8s-validate.sh
 
 # the Blender add-on as an installable zip (README, "For artists"), and its CI check
 blender-addon:

@@ -26,6 +26,7 @@ export HAIRNET_IMAGE=$IMAGE HAIRNET_LB_IMAGE=$LB_IMAGE HAIRNET_BASE_IMAGE=$BASE 
 STACK=("$COMPOSE" -f docker/compose.yaml --profile scale)
 cleanup() { "${STACK[@]}" down -t 40 >/dev/null 2>&1 || true; }
 trap cleanup EXIT
+cleanup   # a stack left over from an interrupted run
 log "podman-compose --profile scale up"
 "${STACK[@]}" up -d >/dev/null
 names=$(podman ps -a --filter label=io.podman.compose.project=hairnet --format '{{.Names}}')

@@ -2,7 +2,9 @@
 # read-only root). Numbers follow docs/SERVICE.md, "Scaling":
 #   CPU request = HAIRNET_WORKERS (2): one model worker a core; set the workers explicitly,
 #     since the default (the cores the process may run on) sees the node's cores here
-#   memory: ~0.6 GB after 1K-strand load, ~1.2 GB peak at 30K strands with 2 workers
+#   memory (RSS, measured): 0.53 GB ready, 0.57 GB under 1K-strand load; each 30K-strand
+#     request in flight adds ~0.25 GB (1.5 GB with 4, 2.7 GB with 8 at once). Workers ×
+#     max batch (2 × 4) bounds the requests in the model, so the 3 GiB limit holds them
 #   grace = preStop (10 s) + HAIRNET_DRAIN_TIMEOUT_S (30 s) + 5 s: on SIGTERM the replica
 #     answers what it has accepted (new requests: 503 + Retry-After) before it exits
 apiVersion: apps/v1
@@ -68,9 +70,9 @@ spec:
               value: "8000"
             - name: HAIRNET_WORKERS          # = resources.requests.cpu
               value: "2"
-            - name: HAIRNET_MAX_BATCH
-              value: "8"
-            - name: HAIRNET_QUEUE_SIZE       # ~ workers × max_batch × 4: beyond, 503
+            - name: HAIRNET_MAX_BATCH        # 4, not 8: bounds memory at 30K strands
+              value: "4"
+            - name: HAIRNET_QUEUE_SIZE       # ≈ deadline / 2 × throughput; beyond: 503
               value: "64"
             - name: HAIRNET_REQUEST_TIMEOUT_S
               value: "30"
@@ -86,7 +88,7 @@ spec:
               cpu: "2"
               memory: 1Gi
             limits:
-              memory: 2Gi   # no CPU limit: throttling a replica in the middle of a batch
+              memory: 3Gi   # no CPU limit: throttling a replica in the middle of a batch
                             # only adds latency; the request reserves its cores
           securityContext:
             readOnlyRootFilesystem: true
