@@ -67,6 +67,14 @@ class TooManyPixels(InvalidImage):
     status = 413
 
 
+class DecodeTooCostly(InvalidImage):
+    """Width × height × channels × bytes per sample (from the header) exceed the decode
+    budget (`IntakeLimits.max_decode_bytes`)."""
+
+    code = "decode_too_costly"
+    status = 413
+
+
 class ImageTooSmall(InvalidImage):
     code = "image_too_small"
     status = 422

@@ -7,11 +7,16 @@ Order of checks (each failure its own `errors` class):
    anything else is `NotAnImage`;
 3. width and height are parsed from the header by this module (PNG IHDR, JPEG SOF marker,
    WebP VP8/VP8L/VP8X chunk) — no pixel is decoded before width × height ≤ `max_pixels`
-   (`TooManyPixels`) and both sides ≥ `min_side` (`ImageTooSmall`) are checked;
-4. Pillow decodes; a cut-off stream is `TruncatedImage`, other decoder failures
-   `CorruptImage`;
+   (`TooManyPixels`), both sides ≥ `min_side` (`ImageTooSmall`) and the decode cost,
+   width × height × channels × bytes per sample (bit depth, colour type and alpha from the
+   same header), ≤ `max_decode_bytes` (`DecodeTooCostly`) are checked;
+4. Pillow decodes, at most `max_decodes()` images at once in the process (`set_max_decodes`;
+   the others wait), so that peak memory stays bounded; a cut-off stream is
+   `TruncatedImage`, other decoder failures `CorruptImage`;
 5. the EXIF orientation is applied; greyscale, palette, 16-bit, CMYK become RGB; an alpha
    channel is composited over white (a cut-out portrait then shows a plain background).
+   16-bit samples and alpha are converted in row bands with integer arithmetic: no
+   full-size float copy (a 40 MP RGBA PNG once took 1.5 GB and 6.8 s that way).
 
 Decoding a 512×512 JPEG takes about 2 ms.
 """
@@ -20,7 +25,9 @@ from __future__ import annotations
 
 import io
 import struct
+import threading
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,11 +39,13 @@ SUPPORTED = ("JPEG", "PNG", "WEBP")
 
 @dataclass(frozen=True)
 class IntakeLimits:
-    """max_bytes : bytes; max_pixels : width × height; min_side : pixels."""
+    """max_bytes : bytes; max_pixels : width × height; min_side : pixels;
+    max_decode_bytes : width × height × channels × bytes per sample, from the header."""
 
     max_bytes: int = 20 * 1024 * 1024
     max_pixels: int = 40_000_000
     min_side: int = 32
+    max_decode_bytes: int = 160_000_000
 
 
 @dataclass(frozen=True)
@@ -173,6 +182,98 @@ def header_size(data: bytes, fmt: str) -> tuple[int, int]:
     return {"PNG": _png_size, "JPEG": _jpeg_size, "WEBP": _webp_size}[fmt](data)
 
 
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}  # colour type → samples (palette: RGB)
+
+
+def _png_samples(data: bytes) -> tuple[int, int]:
+    depth, colour = data[24], data[25]
+    channels = _PNG_CHANNELS.get(colour, 4)
+    if colour == 3 and _png_has_chunk(data, b"tRNS"):
+        channels = 4  # a palette with transparency decodes to RGBA
+    return channels, 2 if depth > 8 else 1
+
+
+def _png_has_chunk(data: bytes, kind: bytes) -> bool:
+    """Whether a chunk of this type comes before the image data (chunk headers only)."""
+    i, n = 8, len(data)
+    while i + 8 <= n:
+        (length,) = struct.unpack(">I", data[i : i + 4])
+        name = data[i + 4 : i + 8]
+        if name == kind:
+            return True
+        if name == b"IDAT":
+            return False
+        i += 12 + length
+    return False
+
+
+def _jpeg_samples(data: bytes) -> tuple[int, int]:
+    """(components, bytes per sample) of the first start-of-frame."""
+    i, n = 2, len(data)
+    while i < n:
+        while i < n and data[i] != 0xFF:
+            i += 1
+        while i < n and data[i] == 0xFF:
+            i += 1
+        if i >= n:
+            break
+        marker = data[i]
+        i += 1
+        if marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:
+            continue
+        if i + 2 > n:
+            break
+        (length,) = struct.unpack(">H", data[i : i + 2])
+        if marker in _SOF and i + 8 <= n:
+            return max(int(data[i + 7]), 1), 2 if data[i + 2] > 8 else 1
+        i += max(length, 2)
+    return 3, 1
+
+
+def _webp_samples(data: bytes) -> tuple[int, int]:
+    chunk = data[12:16]
+    if chunk == b"VP8L":
+        (bits,) = struct.unpack("<I", data[21:25])
+        return (4 if bits >> 28 & 1 else 3), 1
+    if chunk == b"VP8X":
+        return (4 if data[20] & 0x10 else 3), 1
+    return 3, 1
+
+
+def decode_cost(data: bytes, fmt: str, size: tuple[int, int]) -> tuple[int, int, int]:
+    """(bytes, channels, bytes per sample) the decoded samples take: width × height ×
+    channels × bytes per sample, from the header (no pixel decoded)."""
+    channels, depth = {"PNG": _png_samples, "JPEG": _jpeg_samples, "WEBP": _webp_samples}[fmt](data)
+    return size[0] * size[1] * channels * depth, channels, depth
+
+
+# ---------------------------------------------------------------- concurrent decodes
+_decodes = threading.BoundedSemaphore(2)
+_decodes_n = 2
+
+
+def set_max_decodes(n: int) -> None:
+    """At most `n` images decode at once in this process (the service sets
+    `HAIRNET_MAX_DECODES`); the others wait their turn."""
+    global _decodes, _decodes_n
+    if n < 1:
+        raise ValueError("max_decodes must be at least 1")
+    if n != _decodes_n:
+        _decodes, _decodes_n = threading.BoundedSemaphore(n), n
+
+
+def max_decodes() -> int:
+    return _decodes_n
+
+
+@contextmanager
+def decode_slot():
+    """Hold one of the `max_decodes()` decode slots."""
+    slots = _decodes
+    with slots:
+        yield
+
+
 # ---------------------------------------------------------------- decoding
 def check_bytes(data: bytes, limits: IntakeLimits) -> tuple[str, tuple[int, int]]:
     """Steps 1–3 of the module docstring: format and (width, height), nothing decoded."""
@@ -194,7 +295,58 @@ def check_bytes(data: bytes, limits: IntakeLimits) -> tuple[str, tuple[int, int]
         raise errors.ImageTooSmall(
             f"the image is {w}×{h} pixels, both sides must be at least {limits.min_side}"
         )
+    cost, channels, depth = decode_cost(data, fmt, (w, h))
+    if cost > limits.max_decode_bytes:
+        raise errors.DecodeTooCostly(
+            f"decoding the image takes {w}×{h} pixels × {channels} channels × {depth} "
+            f"byte{'s' if depth > 1 else ''} = {cost} bytes, the decode budget is "
+            f"{limits.max_decode_bytes}"
+        )
     return fmt, (w, h)
+
+
+BAND_PIXELS = 1 << 18  # pixels converted at once: temporaries stay a few MB
+
+
+def _bands(height: int, width: int):
+    step = max(1, BAND_PIXELS // max(width, 1))
+    for r0 in range(0, height, step):
+        yield slice(r0, min(r0 + step, height))
+
+
+def _grey16_to_rgb(a: np.ndarray, hi: int) -> np.ndarray:
+    """(H, W) integer samples of full scale `hi` → (H, W, 3) uint8, round(a × 255 / hi),
+    in row bands with integer arithmetic (no full-size float copy)."""
+    h, w = a.shape
+    out = np.empty((h, w, 3), np.uint8)
+    for rows in _bands(h, w):
+        band = np.clip(a[rows], 0, hi).astype(np.uint32)  # × 255 < 2³² for hi ≤ 65535
+        band *= 255
+        band += hi // 2
+        band //= hi
+        out[rows] = band.astype(np.uint8)[..., None]
+    return out
+
+
+def _over_white(rgba: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(H, W, 4) uint8 → RGB composited over white, round(c·a/255 + 255·(1 − a/255)), and
+    the alpha (None when opaque), in row bands with integer arithmetic."""
+    h, w = rgba.shape[:2]
+    alpha = np.ascontiguousarray(rgba[..., 3])
+    if alpha.min() == 255:
+        return np.ascontiguousarray(rgba[..., :3]), None
+    out = np.empty((h, w, 3), np.uint8)
+    for rows in _bands(h, w):  # c·a + 255·(255 − a) + 127 ≤ 65152: uint16 holds it
+        a = alpha[rows, :, None].astype(np.uint16)
+        c = rgba[rows, :, :3].astype(np.uint16)
+        c *= a
+        a = 255 - a
+        a *= 255
+        c += a
+        c += 127
+        c //= 255
+        out[rows] = c
+    return out, alpha
 
 
 def _to_rgb(im) -> tuple[np.ndarray, np.ndarray | None]:
@@ -204,10 +356,11 @@ def _to_rgb(im) -> tuple[np.ndarray, np.ndarray | None]:
         im = im.convert("RGBA" if "transparency" in im.info else "RGB")
         mode = im.mode
     if mode in ("I;16", "I;16B", "I;16L", "I", "F"):
-        a = np.asarray(im, np.float64)
-        hi = 65535.0 if mode.startswith("I;16") or a.max() > 255 else 255.0
-        grey = np.clip(np.round(a * (255.0 / hi)), 0, 255).astype(np.uint8)
-        return np.repeat(grey[..., None], 3, axis=2), None
+        a = np.asarray(im)
+        if mode == "F":
+            a = np.nan_to_num(a, nan=0.0, posinf=65535.0, neginf=0.0)
+        hi = 65535 if mode.startswith("I;16") or float(a.max()) > 255 else 255
+        return _grey16_to_rgb(a, hi), None
     if mode == "1":
         im = im.convert("L")
         mode = "L"
@@ -215,13 +368,9 @@ def _to_rgb(im) -> tuple[np.ndarray, np.ndarray | None]:
         grey = np.asarray(im, np.uint8)
         return np.repeat(grey[..., None], 3, axis=2), None
     if mode in ("LA", "La", "RGBA", "RGBa", "PA"):
-        rgba = np.asarray(im.convert("RGBA"), np.uint8)
-        alpha = rgba[..., 3]
-        if alpha.min() == 255:
-            return np.ascontiguousarray(rgba[..., :3]), None
-        a = alpha[..., None].astype(np.float32) / 255.0
-        rgb = rgba[..., :3].astype(np.float32) * a + 255.0 * (1.0 - a)
-        return np.round(rgb).astype(np.uint8), alpha.copy()
+        if mode != "RGBA":
+            im = im.convert("RGBA")
+        return _over_white(np.asarray(im, np.uint8))
     if mode != "RGB":
         im = im.convert("RGB")
     return np.asarray(im, np.uint8).copy(), None
@@ -284,12 +433,22 @@ def decode_image(
     if max_work_pixels and size[0] * size[1] > max_work_pixels:
         r = (max_work_pixels / (size[0] * size[1])) ** 0.5
         reduce_to = (max(1, int(size[0] * r)), max(1, int(size[1] * r)))
-    im = open_image(data, fmt, size, reduce_to)
-    scale = im.size[0] / size[0]
-    orientation = int(im.getexif().get(0x0112, 1) or 1)
-    if orientation != 1:
-        im = ImageOps.exif_transpose(im)
-    rgb, alpha = _to_rgb(im)
+    with decode_slot():
+        im = open_image(data, fmt, size, reduce_to)
+        orientation = int(im.getexif().get(0x0112, 1) or 1)
+        if reduce_to is not None and fmt != "JPEG":
+            # no DCT scaling outside JPEG: reduce the decoded image (box filter) before any
+            # conversion, so the copies below are of the working size
+            factor = int((size[0] * size[1] / (reduce_to[0] * reduce_to[1])) ** 0.5)
+            if factor >= 2 and im.mode in ("L", "LA", "RGB", "RGBA", "P"):
+                if im.mode == "P":
+                    im = im.convert("RGBA" if "transparency" in im.info else "RGB")
+                im = im.reduce(factor)
+        scale = im.size[0] / size[0]
+        if orientation != 1:
+            im = ImageOps.exif_transpose(im)
+        rgb, alpha = _to_rgb(im)
+        del im
     swap = orientation in (5, 6, 7, 8)
     full = (size[1], size[0]) if swap else size
     return DecodedImage(rgb, fmt, size, orientation, alpha is not None, alpha, full, scale)
