@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
+from .admission import Admission, Ticket
 from .errors import ServiceError
 from .runtime import Runtime
 from .settings import Settings
@@ -34,5 +35,17 @@ def get_runtime(request: Request) -> Runtime:
     return runtime
 
 
+def get_ticket(request: Request) -> Ticket:
+    """The request's admission ticket (deadline from arrival), taken by the middleware;
+    a request that reached a route without one (an app mounted without the middleware)
+    gets a fresh unbounded one."""
+    ticket = request.scope.get("state", {}).get("ticket")
+    if ticket is None:
+        s = request.app.state.settings
+        ticket = Admission(1 << 30, s.request_timeout_s, s.retry_after_s).admit()
+    return ticket
+
+
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+TicketDep = Annotated[Ticket, Depends(get_ticket)]
 RuntimeDep = Annotated[Runtime, Depends(get_runtime)]

@@ -122,12 +122,14 @@ def install(app: FastAPI) -> None:
     async def _full(request: Request, exc: QueueFull) -> JSONResponse:
         s = request.app.state.settings
         count(request, "overloaded")
+        runtime = getattr(request.app.state, "runtime", None)
+        admission = getattr(runtime, "admission", None)
+        retry = admission.retry_after() if admission is not None else s.retry_after_s
         return error_response(
             503,
             "overloaded",
-            f"the model queue is full ({s.queue_size} requests waiting); "
-            f"retry after {s.retry_after_s} s",
-            {"Retry-After": str(s.retry_after_s)},
+            f"the model queue is full ({s.queue_size} jobs waiting); retry after {retry} s",
+            {"Retry-After": str(retry)},
         )
 
     @app.exception_handler(ShuttingDown)

@@ -15,6 +15,12 @@ Names (all prefixed `hairnet_`):
 | `dropped_total` | counter | reason (queue_full, deadline, cancelled) |
 | `in_flight` | gauge | |
 | `model_info` | gauge (1) | name, version, precision |
+| `admission_total` | counter | stage (arrival, read, preprocess, model, …), result |
+| `admitted` | gauge | (requests holding the admission budget) |
+| `service_rate` | gauge | (completions per second, as Retry-After uses it) |
+
+`admission_total`: result admitted, refused or expired; stage arrival, read, preprocess,
+model, reconstruct, serialise (service/admission.py).
 """
 
 from __future__ import annotations
@@ -86,6 +92,20 @@ class Metrics:
             registry=r,
         )
         self.in_flight = Gauge("hairnet_in_flight", "HTTP requests being served.", registry=r)
+        self.admission = Counter(
+            "hairnet_admission_total",
+            "Requests admitted, refused or expired (cut at the deadline), per stage.",
+            ["stage", "result"],
+            registry=r,
+        )
+        self.admitted = Gauge(
+            "hairnet_admitted", "Requests holding the admission budget.", registry=r
+        )
+        self.service_rate = Gauge(
+            "hairnet_service_rate",
+            "Measured completions per second (what Retry-After is computed from).",
+            registry=r,
+        )
         self.info = Gauge(
             "hairnet_model_info",
             "The loaded model (value 1).",

@@ -2,10 +2,16 @@
 
 - API keys (`HAIRNET_API_KEYS`): the API paths need `X-API-Key: KEY` or
   `Authorization: Bearer KEY`, else 401; probes, metrics, docs and the web page stay open;
-- body limit (`HAIRNET_MAX_BODY_BYTES`): a declared Content-Length above it gets 413 before
-  anything is read; a chunked body is counted as it streams and answered 413 too;
+- body limit (`HAIRNET_MAX_BODY_BYTES`; `HAIRNET_MAX_JSON_BYTES` for a JSON body): a
+  declared Content-Length above it gets 413 before anything is read; a chunked body is
+  counted as it streams and answered 413 as soon as it passes the limit; every 413 carries
+  `Connection: close`, so uvicorn closes the connection instead of reading the rest;
 - draining: after SIGTERM the API paths answer 503 `shutting_down` at once;
 - content types: a POST body of the wrong type gets 415 before it is read;
+- admission (service/admission.py): a POST that will use the CPU is admitted against the
+  one bounded budget before its body is read, or answered 503 `overloaded` with a
+  Retry-After from the measured service rate (and `Connection: close`); its `Ticket`
+  (deadline from arrival) is `scope["state"]["ticket"]`, given back when the answer is out;
 - metrics: requests and latency by endpoint and status, requests in flight;
 - `X-Model-Version` on every answer.
 """
@@ -18,6 +24,7 @@ import time
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from .admission import Overloaded
 from .errors import error_body
 
 API_PATHS = ("/reconstruct", "/interpolate", "/v1/")
@@ -26,6 +33,10 @@ BODY_TYPES = {
     "/interpolate": ("application/json", "multipart/form-data"),
 }
 ENDPOINTS = {"/reconstruct", "/interpolate", "/v1/model", "/healthz", "/readyz", "/metrics"}
+
+
+def ctype_of(headers: dict[str, str]) -> str:
+    return headers.get("content-type", "").split(";")[0].strip().lower()
 
 
 def is_api(path: str) -> bool:
@@ -45,9 +56,12 @@ class ServiceMiddleware:
         message: str,
         headers: dict[str, str] | None = None,
         version: str | None = None,
+        close: bool = False,
     ) -> None:
         body = json.dumps(error_body(code, message)).encode()
         raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+        if close:  # uvicorn then closes the connection after this answer, reading no more
+            raw.append((b"connection", b"close"))
         for k, v in (headers or {}).items():
             raw.append((k.lower().encode(), v.encode()))
         if version:
@@ -128,7 +142,7 @@ class ServiceMiddleware:
             return
 
         if scope.get("method") == "POST" and path in BODY_TYPES:
-            ctype = headers.get("content-type", "").split(";")[0].strip().lower()
+            ctype = ctype_of(headers)
             if ctype not in BODY_TYPES[path]:
                 metrics.errors.labels("unsupported_media_type").inc()
                 await self._reply(
@@ -142,6 +156,9 @@ class ServiceMiddleware:
                 return
 
         limit = settings.max_body_bytes
+        what = "request body"
+        if path == "/interpolate" and ctype_of(headers) == "application/json":
+            limit, what = min(limit, settings.max_json_bytes), "JSON body"
 
         async def refuse_too_large() -> None:
             metrics.errors.labels("too_large").inc()
@@ -149,8 +166,9 @@ class ServiceMiddleware:
                 send,
                 413,
                 "too_large",
-                f"the request body is larger than the {limit}-byte limit",
+                f"the {what} is larger than the {limit}-byte limit",
                 version=version,
+                close=True,
             )
 
         declared = headers.get("content-length")
@@ -167,6 +185,31 @@ class ServiceMiddleware:
                 await refuse_too_large()
                 return
 
+        ticket = None
+        admission = getattr(runtime, "admission", None)
+        if scope.get("method") == "POST" and path in BODY_TYPES and admission is not None:
+            try:
+                ticket = admission.admit()  # at arrival: the headers are in, no body read
+            except Overloaded as e:
+                metrics.errors.labels("overloaded").inc()
+                await self._reply(
+                    send,
+                    503,
+                    "overloaded",
+                    e.message,
+                    {"Retry-After": str(e.retry_after)},
+                    version,
+                    close=True,
+                )
+                return
+            scope.setdefault("state", {})["ticket"] = ticket
+        try:
+            await self._serve(scope, receive, send, limit, refuse_too_large, version)
+        finally:
+            if ticket is not None:
+                ticket.drop()
+
+    async def _serve(self, scope, receive, send, limit, refuse_too_large, version) -> None:
         seen = {"bytes": 0, "exceeded": False, "started": False}
 
         async def limited_receive() -> Message:

@@ -3,26 +3,31 @@
 `prepare` is the one place that calls the photo preprocessing (`service.preprocess`:
 `preprocess` for photos, `orientation_upload` for `input=orientation`). Everything
 CPU-heavy runs in worker threads (`in_thread`, at most one per core) or in the model's
-batching workers, never on the event loop.
+batching workers, never on the event loop, answers are serialised there too (`answer`).
+Each stage starts with a check of the request's deadline (`admission.Ticket`, counted from
+arrival): a request past it is cut there (504) instead of answering late.
 """
 
 from __future__ import annotations
 
 import base64
 import io
+import threading
 import time
 import zipfile
 from dataclasses import dataclass, field
 
 import anyio
 import numpy as np
+from fastapi import Response
 from starlette.datastructures import UploadFile
 
 from hairnet import orientation
 from hairnet.camera import IMAGE_SIZE, View
 
+from .admission import Ticket
 from .errors import ServiceError, invalid
-from .inference.batching import DeadlineExceeded
+from .inference.batching import DeadlineExceeded, QueueFull
 from .inference.model import POINTS
 from .inference.work import StrandJob, StrandOutput
 from .reconstruct import fit as fitting
@@ -139,7 +144,9 @@ _PREPROCESS_SETTINGS: dict[tuple, object] = {}
 def _intake_limits(settings: Settings, min_side: int = 32):
     from .preprocess import IntakeLimits
 
-    return IntakeLimits(settings.max_body_bytes, settings.max_image_pixels, min_side)
+    return IntakeLimits(
+        settings.max_body_bytes, settings.max_image_pixels, min_side, settings.max_decode_bytes
+    )
 
 
 def _preprocess_settings(settings: Settings):
@@ -147,7 +154,7 @@ def _preprocess_settings(settings: Settings):
     from .preprocess import PreprocessSettings
 
     # a photo's preprocessing is one request's serial chain of small graphs: all cores
-    key = (settings.max_body_bytes, settings.max_image_pixels)
+    key = (settings.max_body_bytes, settings.max_image_pixels, settings.max_decode_bytes)
     if key not in _PREPROCESS_SETTINGS:
         _PREPROCESS_SETTINGS[key] = PreprocessSettings(
             limits=_intake_limits(settings), threads=cpu_cores()
@@ -255,33 +262,131 @@ def debug_json(pngs: dict[str, bytes] | None) -> dict | None:
 
 
 # ---------------------------------------------------------------------- model + strands
-async def in_thread(deadline: float, fn, *args, limiter: anyio.CapacityLimiter | None = None):
-    """fn(*args) in a worker thread, given up at `deadline` (time.monotonic seconds).
+async def in_thread(
+    work: Ticket | float,
+    fn,
+    *args,
+    limiter: anyio.CapacityLimiter | None = None,
+    stage: str | None = None,
+):
+    """fn(*args) in a worker thread, given up at the deadline.
 
+    work : the request's `Ticket` (its deadline, counted from arrival), or a deadline
+        (time.monotonic seconds)
     limiter : at most this many such calls at once (`Runtime.cpu`: one per core, so that
         per-request numpy work cannot starve the model worker of the cores)
-    raises DeadlineExceeded when the deadline passes first (the thread runs on, its result
-    is dropped)
+    stage : the stage's name in `hairnet_admission_total` (with a ticket)
+    raises DeadlineExceeded when the deadline has passed before the stage starts (also
+    after waiting for a core) or passes while it runs (the thread runs on, its result is
+    dropped; it holds the ticket until it ends, so the admission budget is given back only
+    when its CPU is free)
     """
+    ticket = work if isinstance(work, Ticket) else None
+    deadline = ticket.deadline if ticket is not None else float(work)
+    if ticket is not None and stage is not None:
+        ticket.check(stage)
+    elif time.monotonic() >= deadline:
+        raise DeadlineExceeded()
+    state = {"started": False, "abandoned": False}
+    lock = threading.Lock()
+
+    def run():
+        with lock:
+            if state["abandoned"]:
+                return None
+            state["started"] = True
+        try:
+            if time.monotonic() >= deadline:  # waited past it for a core
+                raise DeadlineExceeded()
+            return fn(*args)
+        finally:
+            if ticket is not None:
+                ticket.drop()
+
+    if ticket is not None:
+        ticket.hold()
     try:
         with anyio.fail_after(max(deadline - time.monotonic(), 0.0)):
-            return await anyio.to_thread.run_sync(
-                fn, *args, abandon_on_cancel=True, limiter=limiter
-            )
-    except TimeoutError:
+            return await anyio.to_thread.run_sync(run, abandon_on_cancel=True, limiter=limiter)
+    except (TimeoutError, DeadlineExceeded):
+        if ticket is not None and stage is not None:
+            ticket.expired(stage)
         raise DeadlineExceeded() from None
+    finally:
+        with lock:
+            never_ran = not state["started"]
+            state["abandoned"] = True
+        if never_ran and ticket is not None:
+            ticket.drop()
 
 
-async def run_jobs(runtime: Runtime, jobs: list[StrandJob], deadline: float) -> list[StrandOutput]:
+async def run_jobs(
+    runtime: Runtime, jobs: list[StrandJob], work: Ticket | float
+) -> list[StrandOutput]:
     """Send jobs through the batching queue, at most one batch at a time; results in order.
 
     (Submitting in batch-sized chunks keeps a long sequence from filling the queue alone.)
+    work : the request's Ticket (stage `model`), or a deadline
     """
+    ticket = work if isinstance(work, Ticket) else None
+    deadline = ticket.deadline if ticket is not None else float(work)
     outs: list[StrandOutput] = []
     size = runtime.settings.max_batch
     for start in range(0, len(jobs), size):
-        outs += await runtime.batcher.submit_many(jobs[start : start + size], deadline)
+        if ticket is not None:
+            ticket.check("model")
+        try:
+            outs += await runtime.batcher.submit_many(jobs[start : start + size], deadline)
+        except DeadlineExceeded:
+            if ticket is not None:
+                ticket.expired("model")
+            raise
+        except QueueFull:
+            if ticket is not None:
+                ticket.admission.count("model", "refused")
+            raise
     return outs
+
+
+class BodyPieces(Response):
+    """A 200 answer whose body is sent as several pieces (no join into one buffer)."""
+
+    def __init__(self, pieces: list[bytes], media_type: str, headers: dict[str, str]):
+        self.pieces = pieces
+        super().__init__(b"", media_type=media_type, headers=headers)
+        length = str(sum(len(p) for p in pieces)).encode()
+        self.raw_headers = [
+            (k, length if k == b"content-length" else v) for k, v in self.raw_headers
+        ]
+
+    async def __call__(self, scope, receive, send) -> None:
+        await send(
+            {"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers}
+        )
+        last = len(self.pieces) - 1
+        for i, piece in enumerate(self.pieces):
+            await send({"type": "http.response.body", "body": piece, "more_body": i < last})
+        if not self.pieces:
+            await send({"type": "http.response.body", "body": b""})
+
+
+async def answer_json(runtime: Runtime, ticket: Ticket, content: object, headers: dict) -> Response:
+    """The JSON answer, serialised off the event loop in pieces (stage `serialise`)."""
+    from .responses import dumps_json_pieces
+
+    pieces = await in_thread(
+        ticket, dumps_json_pieces, content, limiter=runtime.cpu, stage="serialise"
+    )
+    return BodyPieces(pieces, "application/json", headers)
+
+
+async def answer_file(
+    runtime: Runtime, ticket: Ticket, data: bytes, media_type: str, filename: str, headers: dict
+) -> Response:
+    from .responses import file_response
+
+    ticket.check("serialise")
+    return file_response(data, media_type, filename, headers)
 
 
 @dataclass(frozen=True)
@@ -452,6 +557,9 @@ __all__ = [
     "finish",
     "fit_change",
     "in_thread",
+    "answer_json",
+    "answer_file",
+    "BodyPieces",
     "prepare",
     "prepare_job",
     "read_upload",

@@ -29,6 +29,72 @@ def dumps_json(content: object) -> bytes:
     return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
+ARRAY_PIECE_VALUES = 1 << 16  # floats serialised in one call: ~2 ms holding the GIL
+PIECE_BYTES = 1 << 21  # pieces of about this size are sent one after another
+_TOKEN = "@@hairnet-array-{}@@"
+
+
+def dumps_json_pieces(content: object) -> list[bytes]:
+    """The compact JSON of `content` (as `dumps_json` writes it) as a list of byte pieces.
+
+    Large numpy arrays (the strands) are written a slice at a time: orjson holds the GIL
+    while it runs, so one 30K-strand array in one call would stop the event loop thread
+    for 0.3 s even from a worker thread; slices of 64K values let it run every few ms. The
+    pieces are sent as they are, never joined into one buffer.
+    """
+    arrays: list[np.ndarray] = []
+
+    def swap(obj):
+        if isinstance(obj, np.ndarray) and obj.size > ARRAY_PIECE_VALUES and obj.ndim >= 1:
+            arrays.append(obj)
+            return _TOKEN.format(len(arrays) - 1)
+        if isinstance(obj, dict):
+            return {k: swap(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [swap(v) for v in obj]
+        return obj
+
+    text = dumps_json(swap(content))
+    if not arrays:
+        return [text]
+    pieces: list[bytes] = []
+    rest = text
+    for i, arr in enumerate(arrays):
+        token = b'"' + _TOKEN.format(i).encode() + b'"'
+        head, _, rest = rest.partition(token)
+        pieces.append(head)
+        pieces += _array_pieces(arr)
+    pieces.append(rest)
+    return _coalesce(pieces)
+
+
+def _array_pieces(arr: np.ndarray) -> list[bytes]:
+    rows = max(1, ARRAY_PIECE_VALUES // max(int(np.prod(arr.shape[1:])), 1))
+    out = [b"["]
+    for r0 in range(0, len(arr), rows):
+        if r0:
+            out.append(b",")
+        out.append(dumps_json(arr[r0 : r0 + rows])[1:-1])
+    out.append(b"]")
+    return out
+
+
+def _coalesce(pieces: list[bytes]) -> list[bytes]:
+    """Join neighbouring small pieces into ones of about PIECE_BYTES (fewer sends)."""
+    out: list[bytes] = []
+    group: list[bytes] = []
+    size = 0
+    for p in pieces:
+        group.append(p)
+        size += len(p)
+        if size >= PIECE_BYTES:
+            out.append(b"".join(group))
+            group, size = [], 0
+    if group:
+        out.append(b"".join(group))
+    return out
+
+
 def json_response(content: object, headers: dict[str, str] | None = None) -> Response:
     return Response(dumps_json(content), media_type="application/json", headers=headers)
 

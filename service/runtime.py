@@ -16,6 +16,7 @@ from typing import Any
 import anyio
 import numpy as np
 
+from .admission import Admission
 from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
@@ -56,6 +57,7 @@ class Runtime:
     params: RefineParams
     formats: dict[str, Any]
     cpu: anyio.CapacityLimiter | None = None  # per-request CPU work, one per core
+    admission: Admission | None = None  # the one admission point (service/admission.py)
     fit_params: fit.FitParams = field(default_factory=fit.FitParams)
     ready: bool = False
     draining: bool = False
@@ -71,6 +73,10 @@ class Runtime:
         from threadpoolctl import threadpool_limits
 
         from hairnet.formats import FORMATS
+
+        from .preprocess import intake
+
+        intake.set_max_decodes(settings.max_decodes)
 
         # OpenBLAS's idle threads spin after each matrix product and take the cores from
         # onnxruntime: one BLAS thread made a 1K-strand batch 31 → 22 ms, 30K 284 → 246 ms
@@ -101,6 +107,12 @@ class Runtime:
             params=refine_params(settings),
             formats=dict(FORMATS),
             cpu=anyio.CapacityLimiter(cpu_cores()),
+            admission=Admission(
+                settings.admission_capacity,
+                settings.request_timeout_s,
+                settings.retry_after_s,
+                metrics,
+            ),
         )
         info = model.info
         metrics.info.labels(info.name, info.version, info.precision).set(1)

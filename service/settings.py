@@ -91,9 +91,28 @@ class Settings(BaseSettings):
     queue_size: int = Field(
         64, ge=1, le=100_000, description="Requests waiting for the model; beyond: 503."
     )
-    retry_after_s: int = Field(1, ge=1, le=3600, description="Retry-After of a 503, seconds.")
+    max_in_flight: int = Field(
+        0,
+        ge=0,
+        le=100_000,
+        description="Admission budget: requests using the CPU at once (preprocessing, model, "
+        "reconstruction, export), admitted at arrival before their body is read; beyond, or "
+        "when the measured rate says the deadline cannot be met: an immediate 503 "
+        "(0: workers + queue_size).",
+    )
+    retry_after_s: int = Field(
+        1,
+        ge=1,
+        le=3600,
+        description="Retry-After of a 503 while no service rate has been measured yet (else it "
+        "is computed from the rate), and while draining, seconds.",
+    )
     request_timeout_s: float = Field(
-        30.0, gt=0, le=3600, description="Per-request deadline; past it: 504."
+        30.0,
+        gt=0,
+        le=3600,
+        description="Per-request deadline, counted from arrival; a request past it is cut at "
+        "the next stage: 504, never a late answer.",
     )
 
     # ---------------------------------------------------------------- requests
@@ -102,6 +121,26 @@ class Settings(BaseSettings):
     )
     max_image_pixels: int = Field(
         40_000_000, ge=65_536, le=1 << 30, description="Largest decoded upload, pixels; 413."
+    )
+    max_decode_bytes: int = Field(
+        160_000_000,
+        ge=1 << 20,
+        le=1 << 34,
+        description="Decode budget of one image, bytes: width × height × channels × bytes "
+        "per sample from its header, checked before decoding; 413 `decode_too_costly` "
+        "(default: an 8-bit RGBA at the pixel limit, whose decode peaks at about +0.5 GB "
+        "RSS, four at once +1.0 GB: `python -m bench.decode_memory`).",
+    )
+    max_decodes: int = Field(
+        2, ge=1, le=64, description="Images decoded at once; more wait (bounds peak memory)."
+    )
+    max_json_bytes: int = Field(
+        1 << 20,
+        ge=4096,
+        le=1 << 30,
+        description="Largest JSON body of /interpolate, and JSON text field of its form, "
+        "bytes; 413 (16 codes of 512 values take about 150 kB). Above 64 kB parsed off the "
+        "event loop.",
     )
     max_strands: int = Field(
         30_000, ge=1, le=100_000, description="Most strands one hairstyle may ask for."
@@ -124,6 +163,35 @@ class Settings(BaseSettings):
     )
     push_out_margin: float = Field(
         0.001, ge=0, le=0.05, description="Distance kept from the bust's surface, metres."
+    )
+
+    # ---------------------------------------------------------------- edge (uvicorn)
+    max_header_bytes: int = Field(
+        65_536,
+        ge=1024,
+        le=1 << 24,
+        description="Largest request head (request line and headers), bytes; beyond: 431 and "
+        "the connection closed.",
+    )
+    max_headers: int = Field(
+        100, ge=8, le=10_000, description="Most header fields in a request; beyond: 431."
+    )
+    header_timeout_s: float = Field(
+        10.0,
+        gt=0,
+        le=600,
+        description="Seconds a connection gets to send a complete request head (from its "
+        "opening, or the end of its last answer); then 408 and closed.",
+    )
+    keep_alive_s: int = Field(
+        5, ge=1, le=600, description="Idle keep-alive connections are closed after this, s."
+    )
+    max_connections: int = Field(
+        1000,
+        ge=16,
+        le=1_000_000,
+        description="Connections and requests uvicorn serves at once (limit_concurrency); "
+        "beyond: its own 503.",
     )
 
     # ---------------------------------------------------------------- security
@@ -175,6 +243,11 @@ class Settings(BaseSettings):
         if self.queue_size < self.max_batch:
             raise ValueError("queue_size must be at least max_batch")
         return self
+
+    @property
+    def admission_capacity(self) -> int:
+        """Requests admitted at once (`max_in_flight`, or workers + queue_size)."""
+        return self.max_in_flight or self.workers + self.queue_size
 
     @property
     def graph_dir(self) -> Path:

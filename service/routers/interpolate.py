@@ -17,31 +17,41 @@ from typing import Any
 import numpy as np
 from fastapi import APIRouter, Request
 from fastapi.exceptions import RequestValidationError
-from pydantic import ValidationError
+from pydantic import TypeAdapter, ValidationError
 from starlette.datastructures import UploadFile
 
 from .. import pipeline
-from ..deps import RuntimeDep, SettingsDep
+from ..admission import Ticket
+from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..errors import ServiceError, invalid
+from ..forms import check_form
 from ..inference.model import POINTS
 from ..inference.work import StrandJob
 from ..preprocess.errors import PreprocessError
 from ..responses import (
     BINARY_CONTENT,
     file_response,
-    json_response,
     latent_list,
     server_timing,
     summary,
     timings_ms,
 )
-from ..schemas import ERROR_RESPONSES, InterpolateRequest, InterpolateResponse
+from ..schemas import ERROR_RESPONSES, FormatName, InterpolateRequest, InterpolateResponse
 from ..settings import Settings
 
 router = APIRouter(tags=["interpolate"])
 
 ANSWER_STRANDS_FACTOR = 4  # one answer holds at most 4 × max_strands strands in all
 LATENT_TOLERANCE = 1e-3  # tanh outputs, after float32 rounding and int8 quantisation
+JSON_OFF_LOOP_BYTES = 64 * 1024  # larger JSON is parsed in a worker thread
+_FORM_SCALARS = {
+    "steps": TypeAdapter(int),
+    "strands": TypeAdapter(int),
+    "format": TypeAdapter(FormatName),
+    "refine": TypeAdapter(bool),
+    "bust": TypeAdapter(bool),
+    "fit": TypeAdapter(bool),
+}
 
 _FORM_SCHEMA = {
     "type": "object",
@@ -75,11 +85,17 @@ def frame_weights(req: InterpolateRequest, k: int, settings: Settings) -> np.nda
         w = np.asarray(req.weights, np.float64)
         if len(w) != k:
             raise invalid(f"weights has {len(w)} values for {k} hairstyles")
+        if not np.isfinite(w).all():  # pragma: no cover - refused by the schema already
+            raise invalid("weights must be finite numbers")
         if (w < 0).any():
             raise invalid("weights must not be negative")
-        if w.sum() <= 0:
+        with np.errstate(over="ignore"):
+            total = w.sum()
+        if not np.isfinite(total):
+            raise invalid("the sum of the weights overflows (it must be finite): scale them down")
+        if total <= 0:
             raise invalid("weights must not all be zero")
-        return (w / w.sum())[None]
+        return (w / total)[None]
     if req.corners is not None:
         if k != 4:
             raise invalid(f"corners needs exactly 4 hairstyles, got {k}")
@@ -131,33 +147,82 @@ def _json_field(form, name: str) -> Any:
         raise invalid(f"{name} is not valid JSON") from None
 
 
-async def parse(request: Request, settings: Settings) -> tuple[InterpolateRequest, list, str]:
-    """The request as (fields, uploaded image files, input kind)."""
+def _parse_json(body: bytes) -> InterpolateRequest:
+    """The JSON body, types exact (strict: no string or boolean becomes a number)."""
+    return InterpolateRequest.model_validate_json(body, strict=True)
+
+
+def _parse_form_fields(form) -> InterpolateRequest:
+    """The form's fields: scalars read from their text (as form fields are), the JSON
+    fields (latents, weights, corners) with their JSON types exact."""
+    fields: dict[str, Any] = {}
+    problems = []
+    for name, adapter in _FORM_SCALARS.items():
+        value = form.get(name)
+        if value is None:
+            continue
+        if not isinstance(value, str):
+            raise invalid(f"{name} must be a text field, not a file")
+        try:
+            fields[name] = adapter.validate_python(value)
+        except ValidationError as e:
+            problems += [{**x, "loc": ("body", name, *x["loc"])} for x in e.errors()]
+    if problems:
+        raise RequestValidationError(problems)
+    for name in ("latents", "weights", "corners"):
+        value = _json_field(form, name)
+        if value is not None:
+            fields[name] = value
+    # once more as JSON, so the JSON fields get the JSON body's exact types
+    return _parse_json(json.dumps(fields).encode())
+
+
+async def parse(
+    request: Request, settings: Settings, runtime=None, ticket: Ticket | None = None
+) -> tuple[InterpolateRequest, list, str]:
+    """The request as (fields, uploaded image files, input kind). JSON above
+    `JSON_OFF_LOOP_BYTES` is parsed in a worker thread (stage `preprocess`)."""
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    limiter = runtime.cpu if runtime is not None else None
     try:
         if ctype == "application/json":
             body = await request.body()
-            return InterpolateRequest.model_validate_json(body), [], "photo"
+            if len(body) > settings.max_json_bytes:
+                raise ServiceError(
+                    413,
+                    "too_large",
+                    f"the JSON body is larger than the {settings.max_json_bytes}-byte limit",
+                )
+            if ticket is not None:
+                ticket.check("read")
+            if len(body) > JSON_OFF_LOOP_BYTES and ticket is not None:
+                req = await pipeline.in_thread(
+                    ticket, _parse_json, body, limiter=limiter, stage="preprocess"
+                )
+            else:
+                req = _parse_json(body)
+            return req, [], "photo"
         if ctype == "multipart/form-data":
             form = await request.form(
-                max_files=settings.max_hairstyles, max_fields=64, max_part_size=4 * 1024 * 1024
+                max_files=settings.max_hairstyles,
+                max_fields=64,
+                max_part_size=settings.max_json_bytes,
             )
-            unknown = set(form.keys()) - set(_FORM_SCHEMA["properties"])
-            if unknown:
-                raise invalid(f"unknown form field {sorted(unknown)[0]!r}")
-            fields = {
-                k: form.get(k) for k in ("steps", "strands", "format", "refine", "bust", "fit")
-            }
-            fields = {k: v for k, v in fields.items() if v is not None}
-            for name in ("latents", "weights", "corners"):
-                value = _json_field(form, name)
-                if value is not None:
-                    fields[name] = value
+            if ticket is not None:
+                ticket.check("read")
+            check_form(form, set(_FORM_SCHEMA["properties"]), repeatable=frozenset({"images"}))
+            texts = sum(len(v) for _, v in form.multi_items() if isinstance(v, str))
+            if texts > JSON_OFF_LOOP_BYTES and ticket is not None:
+                req = await pipeline.in_thread(
+                    ticket, _parse_form_fields, form, limiter=limiter, stage="preprocess"
+                )
+            else:
+                req = _parse_form_fields(form)
             images = form.getlist("images")
             kind = form.get("input", "photo")
             if kind not in ("photo", "orientation"):
                 raise invalid("input must be 'photo' or 'orientation'")
-            return InterpolateRequest.model_validate(fields), images, kind
+            return req, images, kind
     except ValidationError as e:
         raise RequestValidationError(e.errors()) from None
     raise ServiceError(
@@ -189,10 +254,11 @@ async def parse(request: Request, settings: Settings) -> tuple[InterpolateReques
         **ERROR_RESPONSES,
     },
 )
-async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsDep):
+async def interpolate(
+    request: Request, runtime: RuntimeDep, settings: SettingsDep, ticket: TicketDep
+):
     t_start = time.perf_counter()
-    deadline = time.monotonic() + settings.request_timeout_s
-    req, images, kind = await parse(request, settings)
+    req, images, kind = await parse(request, settings, runtime, ticket)
     pipeline.check_strands(req.strands, settings)
     if req.latents is not None and images:
         raise invalid("give latents or images, not both")
@@ -213,18 +279,20 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
         codes = check_latents(req.latents, runtime.model.info.latent_dim)
     else:
         codes, prepared = await _encode_images(
-            runtime, settings, images, kind, deadline, timings, req.fit
+            runtime, settings, images, kind, ticket, timings, req.fit
         )
     blends = (weights @ codes.astype(np.float64)).astype(np.float32)  # (m, D)
-    grid = await pipeline.in_thread(deadline, runtime.grids, req.strands, limiter=runtime.cpu)
+    grid = await pipeline.in_thread(
+        ticket, runtime.grids, req.strands, limiter=runtime.cpu, stage="reconstruct"
+    )
     t0 = time.perf_counter()
     outs = await pipeline.run_jobs(
-        runtime, [StrandJob(latent=z, grid=grid) for z in blends], deadline
+        runtime, [StrandJob(latent=z, grid=grid) for z in blends], ticket
     )
     timings["model"] = time.perf_counter() - t0
     answers = [
         await pipeline.in_thread(
-            deadline,
+            ticket,
             pipeline.deliver,
             runtime,
             out,
@@ -234,6 +302,7 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
             req.bust,
             _fit_target(w, prepared) if req.fit else None,
             limiter=runtime.cpu,
+            stage="reconstruct",
         )
         for out, w in zip(outs, weights, strict=True)
     ]
@@ -254,8 +323,13 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
     if req.format != "json":
         f = runtime.formats[req.format]
         if len(payloads) == 1:
-            return file_response(payloads[0], f.media_type, f.filename, headers)
-        archive = pipeline.zip_frames(payloads, f.extension)
+            return await pipeline.answer_file(
+                runtime, ticket, payloads[0], f.media_type, f.filename, headers
+            )
+        archive = await pipeline.in_thread(
+            ticket, pipeline.zip_frames, payloads, f.extension, limiter=runtime.cpu,
+            stage="serialise",
+        )  # fmt: skip
         return file_response(archive, "application/zip", "frames.zip", headers)
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
@@ -268,7 +342,7 @@ async def interpolate(request: Request, runtime: RuntimeDep, settings: SettingsD
             for w, o, s in zip(weights, outs, payloads, strict=True)
         ],
     }
-    return json_response(content, headers)
+    return await pipeline.answer_json(runtime, ticket, content, headers)
 
 
 def _fit_target(weights: np.ndarray, prepared: list) -> pipeline.FitTarget | None:
@@ -287,7 +361,7 @@ async def _encode_images(
     settings: Settings,
     images: list,
     kind: str,
-    deadline: float,
+    ticket: Ticket,
     timings: dict,
     fit: bool = False,
 ) -> tuple[np.ndarray, list]:
@@ -302,7 +376,7 @@ async def _encode_images(
         try:
             prepared.append(
                 await pipeline.in_thread(
-                    deadline,
+                    ticket,
                     pipeline.prepare,
                     data,
                     None,
@@ -312,11 +386,12 @@ async def _encode_images(
                     None,
                     runtime.model.bust if fit else None,
                     limiter=runtime.cpu,
+                    stage="preprocess",
                 )
             )
         except (ServiceError, PreprocessError) as e:
             status = getattr(e, "status", 422)
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
-    outs = await pipeline.run_jobs(runtime, [StrandJob(image=p.image) for p in prepared], deadline)
+    outs = await pipeline.run_jobs(runtime, [StrandJob(image=p.image) for p in prepared], ticket)
     return np.stack([o.latent for o in outs]), prepared

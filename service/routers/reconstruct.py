@@ -5,16 +5,15 @@ from __future__ import annotations
 import time
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, UploadFile
+from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from .. import pipeline
-from ..deps import RuntimeDep, SettingsDep
+from ..deps import RuntimeDep, SettingsDep, TicketDep
+from ..forms import strict_reconstruct_form
 from ..inference.model import POINTS
 from ..inference.work import StrandJob
 from ..responses import (
     BINARY_CONTENT,
-    file_response,
-    json_response,
     latent_header,
     latent_list,
     server_timing,
@@ -30,6 +29,7 @@ router = APIRouter(tags=["reconstruct"])
     "/reconstruct",
     summary="Reconstruct 3D hair strands from one portrait",
     response_model=ReconstructResponse,
+    dependencies=[Depends(strict_reconstruct_form)],
     responses={
         200: {
             "description": "JSON (format=json) or a strand file (other formats).",
@@ -41,6 +41,7 @@ router = APIRouter(tags=["reconstruct"])
 async def reconstruct(
     runtime: RuntimeDep,
     settings: SettingsDep,
+    ticket: TicketDep,
     image: Annotated[
         UploadFile,
         File(description="Portrait (JPEG, PNG, WebP), or a SPEC §5 PNG with input=orientation."),
@@ -78,23 +79,24 @@ async def reconstruct(
     ] = None,
 ):
     t_start = time.perf_counter()
-    deadline = time.monotonic() + settings.request_timeout_s
+    ticket.check("read")  # the body is in: a slow upload may have used up the deadline
     pipeline.check_strands(strands, settings)
     given_view = pipeline.parse_view(view, input)
     data = await pipeline.read_upload(image, "image", settings)
     mask_data = await pipeline.read_upload(mask, "mask", settings)
     wants_view = fit or debug
     prepared, grid = await pipeline.in_thread(
-        deadline, pipeline.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
-        given_view, wants_view, limiter=runtime.cpu,
+        ticket, pipeline.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
+        given_view, wants_view, limiter=runtime.cpu, stage="preprocess",
     )  # fmt: skip
     t_queue = time.perf_counter()
-    out = await runtime.batcher.submit(StrandJob(image=prepared.image, grid=grid), deadline)
+    job = StrandJob(image=prepared.image, grid=grid)
+    (out,) = await pipeline.run_jobs(runtime, [job], ticket)
     t_model = time.perf_counter() - t_queue
     target = pipeline.FitTarget(prepared.image, prepared.view) if fit else None
     answer = await pipeline.in_thread(
-        deadline, pipeline.deliver, runtime, out, grid, refine, format, bust, target, prepared,
-        limiter=runtime.cpu,
+        ticket, pipeline.deliver, runtime, out, grid, refine, format, bust, target, prepared,
+        limiter=runtime.cpu, stage="reconstruct",
     )  # fmt: skip
     timings = {**prepared.timings}
     timings["queue"] = max(t_model - sum(out.timings.values()), 0.0)
@@ -118,7 +120,9 @@ async def reconstruct(
     if format != "json":
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
-        return file_response(answer.payload, f.media_type, f.filename, headers)
+        return await pipeline.answer_file(
+            runtime, ticket, answer.payload, f.media_type, f.filename, headers
+        )
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
         "latent": latent_list(out.latent),
@@ -129,4 +133,4 @@ async def reconstruct(
             None if prepared.debug is None else {**prepared.debug, **(answer.pngs or {})}
         ),
     }
-    return json_response(content, headers)
+    return await pipeline.answer_json(runtime, ticket, content, headers)

@@ -44,6 +44,17 @@ def png_bomb(side: int = 9000) -> bytes:
     )
 
 
+def png_rgba16(side: int) -> bytes:
+    """A real 16-bit RGBA PNG of side² pixels (8 bytes each), tiny when compressed."""
+    comp = zlib.compressobj(9)
+    row = b"\x00" * (side * 8 + 1)
+    idat = b"".join(comp.compress(row) for _ in range(side)) + comp.flush()
+    ihdr = struct.pack(">IIBBBBB", side, side, 16, 6, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
+    )
+
+
 def _png(array: np.ndarray) -> bytes:
     import cv2
 
@@ -66,8 +77,8 @@ def multipart(
 ) -> dict:
     files = {} if image is None else {"image": (filename, image, ctype)}
     data = {k: str(v) for k, v in fields.items()}
-    if not files:  # force multipart even without a file
-        files = {"dummy_text": (None, "x")}
+    if not files:  # force multipart even without a file (a known field: unknown ones are 422)
+        files = {"debug": (None, "false")}
     return {"files": files, "data": data}
 
 
@@ -83,7 +94,7 @@ def cases() -> list[Case]:
     o = {"input": "orientation"}
     rec = "/reconstruct"
     inter = "/interpolate"
-    return [
+    return _issue14_cases(good) + [
         Case(
             "strands not a number",
             rec,
@@ -422,5 +433,133 @@ def cases() -> list[Case]:
             415,
             "not_an_image",
             "images[0]: the upload is not an image",
+        ),
+    ]
+
+
+def _issue14_cases(good: bytes) -> list[Case]:
+    """Issue 14: strict inputs, the decode budget, the JSON body limit."""
+    import json
+
+    o = {"input": "orientation"}
+    rec, inter = "/reconstruct", "/interpolate"
+    image = ("image", ("o.png", good, "image/png"))
+    two = json.dumps([Z, Z])
+    return [
+        Case(
+            "unknown form field",
+            rec,
+            multipart(good, strand=100, **o),
+            422,
+            "invalid_parameter",
+            "unknown form field 'strand'; the fields are",
+        ),
+        Case(
+            "form field twice",
+            rec,
+            {"files": [image, ("strands", (None, "10")), ("strands", (None, "20"))], "data": o},
+            422,
+            "invalid_parameter",
+            "form field 'strands' given more than once",
+        ),
+        Case(
+            "image twice",
+            rec,
+            {"files": [image, image], "data": o},
+            422,
+            "invalid_parameter",
+            "form field 'image' given more than once",
+        ),
+        Case(
+            "empty form value",
+            rec,
+            multipart(good, strands="", **o),
+            422,
+            "invalid_parameter",
+            "form field 'strands' is empty",
+        ),
+        Case(
+            "interpolate form field twice",
+            inter,
+            {"files": [("latents", (None, two)), ("latents", (None, two))]},
+            422,
+            "invalid_parameter",
+            "form field 'latents' given more than once",
+        ),
+        Case(
+            "interpolate empty form value",
+            inter,
+            {"files": [("latents", (None, two)), ("steps", (None, ""))]},
+            422,
+            "invalid_parameter",
+            "form field 'steps' is empty",
+        ),
+        Case(
+            "latents as strings",
+            inter,
+            {"json": {"latents": [["0.5"] * 512, Z]}},
+            422,
+            "invalid_parameter",
+            "latents.0.0: Input should be a valid number",
+        ),
+        Case(
+            "latents as booleans",
+            inter,
+            {"json": {"latents": [[True] * 512, Z]}},
+            422,
+            "invalid_parameter",
+            "latents.0.0: Input should be a valid number",
+        ),
+        Case(
+            "form latents as strings",
+            inter,
+            {"files": [("latents", (None, json.dumps([["0.5"] * 512, Z])))]},
+            422,
+            "invalid_parameter",
+            "latents.0.0: Input should be a valid number",
+        ),
+        Case(
+            "strands as a JSON string",
+            inter,
+            {"json": {"latents": [Z, Z], "strands": "100"}},
+            422,
+            "invalid_parameter",
+            "strands: Input should be a valid integer",
+        ),
+        Case(
+            "refine as a JSON number",
+            inter,
+            {"json": {"latents": [Z, Z], "refine": 1}},
+            422,
+            "invalid_parameter",
+            "refine: Input should be a valid boolean",
+        ),
+        Case(
+            "weights that overflow",
+            inter,
+            {"json": {"latents": [Z, Z], "weights": [1e308, 1e308]}},
+            422,
+            "invalid_parameter",
+            "the sum of the weights overflows",
+        ),
+        Case(
+            "JSON body over its limit",
+            inter,
+            {
+                "content": b'{"latents": [[' + b"0," * 600_000 + b"0]]}",
+                "headers": {"content-type": "application/json"},
+            },
+            413,
+            "too_large",
+            "the JSON body is larger than the 1048576-byte limit",
+        ),
+        Case(
+            "16-bit RGBA over the decode budget",
+            rec,
+            multipart(png_rgba16(4500), "big.png", "image/png"),
+            413,
+            "decode_too_costly",
+            "4500×4500 pixels × 4 channels × 2 bytes = 162000000 bytes, the decode budget is "
+            "160000000",
         ),
     ]

@@ -33,7 +33,10 @@ def post_many(client, png, n: int, **fields) -> list:
         return [f.result() for f in futures]
 
 
-def test_queue_full_gives_503_with_retry_after(make_client, orientation_png):
+def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
+    """Admission at arrival: workers + queue_size = 3 requests in progress, the rest get an
+    immediate 503 (before any preprocessing), Retry-After from the setting while no
+    service rate has been measured."""
     with make_client(queue_size=2, max_batch=1, workers=1, retry_after_s=3) as c:
         slow(c.app.state.runtime, 0.4)
         answers = post_many(c, orientation_png, 8, strands=10, format="data")
@@ -46,11 +49,13 @@ def test_queue_full_gives_503_with_retry_after(make_client, orientation_png):
                 r,
                 503,
                 "overloaded",
-                "the model queue is full (2 requests waiting); retry after 3 s",
+                "the server is at capacity (3 requests in progress); retry after 3 s",
             )
             assert r.headers["retry-after"] == "3"
+            assert r.headers["connection"] == "close"  # its body is not read
         metrics = c.get("/metrics").text
-        assert 'hairnet_dropped_total{reason="queue_full"}' in metrics
+        assert 'hairnet_admission_total{result="refused",stage="arrival"}' in metrics
+        assert 'hairnet_admission_total{result="admitted",stage="model"}' in metrics
         assert c.get("/readyz").status_code == 200
 
 
