@@ -14,7 +14,7 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
-from . import errors
+from . import edge, errors
 from .inference.model import ModelLoadError
 from .metrics import Metrics
 from .middleware import ServiceMiddleware
@@ -132,6 +132,7 @@ def main() -> None:
         timeout_graceful_shutdown=int(settings.drain_timeout_s),
         log_level="info",
         access_log=False,
+        **edge.uvicorn_options(settings),  # header limits and timeout (service/edge.py)
     )
     server = DrainingServer(config)
     server.run()

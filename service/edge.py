@@ -1,0 +1,187 @@
+"""The HTTP edge: uvicorn's settings, and a guard for what uvicorn has no knob for.
+
+uvicorn (0.57) with httptools, the parser `uvicorn[standard]` installs, limits neither the
+size nor the number of header fields nor the time a client takes to send them: a 200 MB
+header was read whole (+361 MB RSS), and a connection that sends its head a byte at a time
+is kept for ever (its keep-alive timer runs only between requests). `GuardedHttpTools`
+adds, per connection:
+
+- the request head (request line + headers) at most `HAIRNET_MAX_HEADER_BYTES`: the bytes
+  are counted before the parser sees them, the excess is never buffered; beyond: 431 and
+  the connection closed;
+- at most `HAIRNET_MAX_HEADERS` header fields: 431;
+- a complete head within `HAIRNET_HEADER_TIMEOUT_S` of the connection's opening (or of the
+  end of its last answer): else 408 (or, before any byte, nothing) and closed.
+
+uvicorn's own knobs set from the settings: `timeout_keep_alive` (`HAIRNET_KEEP_ALIVE_S`),
+`limit_concurrency` (`HAIRNET_MAX_CONNECTIONS`; beyond it uvicorn answers 503 itself),
+`h11_max_incomplete_event_size` (the same head limit, when h11 serves instead of httptools).
+A body over the limit is the middleware's: its 413 says `Connection: close`, which makes
+uvicorn close the connection after it instead of reading the rest.
+"""
+
+from __future__ import annotations
+
+import json
+
+from .settings import Settings
+
+try:  # the guard needs httptools; without it uvicorn's h11 with its size knob serves
+    from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+except ImportError:  # pragma: no cover - uvicorn[standard] installs httptools
+    HttpToolsProtocol = None
+
+_REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
+
+
+def _error(status: int, code: str, message: str) -> bytes:
+    body = json.dumps({"error": {"code": code, "message": message}}).encode()
+    return b"".join(
+        [
+            b"HTTP/1.1 %d %s\r\n" % (status, _REASONS[status]),
+            b"content-type: application/json\r\n",
+            b"content-length: %d\r\n" % len(body),
+            b"connection: close\r\n\r\n",
+            body,
+        ]
+    )
+
+
+if HttpToolsProtocol is not None:
+
+    class GuardedHttpTools(HttpToolsProtocol):
+        """uvicorn's httptools protocol with head size, header count and head-time limits."""
+
+        max_head_bytes = 65_536
+        max_headers = 100
+        head_timeout_s = 10.0
+
+        def connection_made(self, transport) -> None:
+            self._head_timer = None
+            self._refusal: bytes | None = None
+            super().connection_made(transport)
+            self._head_begin()
+
+        # ------------------------------------------------------------ head state
+        def _head_begin(self) -> None:
+            self._in_head = True
+            self._head_bytes = 0
+            self._head_fields = 0
+            self._cancel_head_timer()
+            self._head_timer = self.loop.call_later(self.head_timeout_s, self._head_timed_out)
+
+        def _cancel_head_timer(self) -> None:
+            if self._head_timer is not None:
+                self._head_timer.cancel()
+                self._head_timer = None
+
+        def _head_timed_out(self) -> None:
+            self._head_timer = None
+            if not self._in_head or self.transport.is_closing():
+                return
+            if self._head_bytes:
+                self.transport.write(
+                    _error(
+                        408,
+                        "header_timeout",
+                        f"the request head did not arrive within {self.head_timeout_s:g} s",
+                    )
+                )
+            self.transport.close()
+
+        def _refuse(self, data: bytes) -> None:
+            self._cancel_head_timer()
+            self._in_head = False
+            if not self.transport.is_closing():
+                self.transport.write(data)
+                self.transport.close()
+
+        def _too_large(self) -> bytes:
+            return _error(
+                431,
+                "header_too_large",
+                f"the request head is larger than the {self.max_head_bytes}-byte limit",
+            )
+
+        # ------------------------------------------------------------ protocol
+        def data_received(self, data: bytes) -> None:
+            if self.transport.is_closing():
+                return
+            if self._in_head:
+                room = self.max_head_bytes - self._head_bytes
+                if len(data) > room:
+                    first, data = data[: max(room, 0)], data[max(room, 0) :]
+                    self._head_bytes += len(first)
+                    if first:
+                        super().data_received(first)
+                    if self._in_head:  # the head goes on past the limit
+                        self._refuse(self._too_large())
+                        return
+                    if self.transport.is_closing():
+                        return
+                else:
+                    self._head_bytes += len(data)
+            super().data_received(data)
+
+        def on_header(self, name: bytes, value: bytes) -> None:
+            self._head_fields += 1
+            if self._head_fields > self.max_headers:
+                self._refusal = _error(
+                    431,
+                    "too_many_headers",
+                    f"the request has more than {self.max_headers} header fields",
+                )
+                raise ValueError("too many header fields")  # stops the parser
+            super().on_header(name, value)
+
+        def send_400_response(self, msg: str) -> None:
+            if self._refusal is not None:  # our own refusal stopped the parser
+                self._refuse(self._refusal)
+                return
+            super().send_400_response(msg)
+
+        def on_headers_complete(self) -> None:
+            self._in_head = False
+            self._cancel_head_timer()
+            super().on_headers_complete()
+
+        def on_message_complete(self) -> None:
+            super().on_message_complete()
+            self._in_head = True  # what follows is the next request's head
+            self._head_bytes = 0
+            self._head_fields = 0
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if not self.transport.is_closing():
+                self._head_begin()
+
+        def connection_lost(self, exc) -> None:
+            self._cancel_head_timer()
+            super().connection_lost(exc)
+
+
+def protocol_class(settings: Settings):
+    """The guarded protocol with the settings' limits (None without httptools)."""
+    if HttpToolsProtocol is None:  # pragma: no cover
+        return None
+    return type(
+        "HairNetHttpTools",
+        (GuardedHttpTools,),
+        {
+            "max_head_bytes": settings.max_header_bytes,
+            "max_headers": settings.max_headers,
+            "head_timeout_s": settings.header_timeout_s,
+        },
+    )
+
+
+def uvicorn_options(settings: Settings) -> dict:
+    """uvicorn.Config keyword arguments for the edge (`service.app.main` uses them)."""
+    protocol = protocol_class(settings)
+    return {
+        "http": protocol if protocol is not None else "h11",
+        "h11_max_incomplete_event_size": settings.max_header_bytes,
+        "timeout_keep_alive": settings.keep_alive_s,
+        "limit_concurrency": settings.max_connections,
+    }

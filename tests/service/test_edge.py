@@ -1,0 +1,201 @@
+"""Issue 14, the edge: header limits and timeout (service/edge.py), 413 closing the
+connection and chunked uploads cut as they stream, admission before the body is read,
+and the deadline counted from arrival. Against a real uvicorn in a thread of this process
+(the protocol guard lives below ASGI, where TestClient does not reach)."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+from live import Live
+
+
+def read_answer(sock: socket.socket) -> bytes:
+    """Everything the server sends until it closes the connection (or 10 s pass)."""
+    out = b""
+    try:
+        while chunk := sock.recv(65536):
+            out += chunk
+    except (TimeoutError, ConnectionResetError):
+        pass
+    return out
+
+
+def closed_by_server(sock: socket.socket, wait: float = 5.0) -> bool:
+    sock.settimeout(wait)
+    try:
+        while True:
+            chunk = sock.recv(65536)
+            if not chunk:
+                return True
+    except ConnectionResetError:
+        return True
+    except TimeoutError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def live(make_settings):
+    settings = make_settings(
+        max_header_bytes=8192,
+        max_headers=20,
+        header_timeout_s=1.0,
+        max_body_bytes=65536,
+    )
+    with Live(settings) as server:
+        yield server
+
+
+def test_header_too_large_is_431_and_closed(live):
+    with live.connect() as s:
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * 20000)
+        answer = read_answer(s)
+    assert answer.startswith(b"HTTP/1.1 431"), answer[:200]
+    assert b"connection: close" in answer
+    assert b"header_too_large" in answer
+
+
+def test_header_just_under_the_limit_is_served(live):
+    with live.connect() as s:
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * 7000 + b"\r\n\r\n")
+        s.settimeout(10)
+        assert s.recv(65536).startswith(b"HTTP/1.1 200")
+
+
+def test_too_many_headers_is_431(live):
+    fields = b"".join(b"X-H%d: v\r\n" % i for i in range(30))
+    with live.connect() as s:
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n" + fields + b"\r\n")
+        answer = read_answer(s)
+    assert answer.startswith(b"HTTP/1.1 431"), answer[:200]
+    assert b"too_many_headers" in answer
+
+
+def test_slow_head_is_cut_at_the_header_timeout(live):
+    socks = []
+    t0 = time.monotonic()
+    for _ in range(5):  # slowloris: heads that never end
+        s = live.connect()
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+        socks.append(s)
+    idle = live.connect()  # and one that sends nothing at all
+    socks.append(idle)
+    try:
+        for s in socks:
+            assert closed_by_server(s, wait=10.0)
+        assert time.monotonic() - t0 < 8.0  # header_timeout_s = 1, generous on a busy host
+    finally:
+        for s in socks:
+            s.close()
+    with live.connect() as s:  # the server still answers
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        s.settimeout(10)
+        assert s.recv(65536).startswith(b"HTTP/1.1 200")
+
+
+def test_413_closes_the_connection_and_reads_no_more(live):
+    with live.connect() as s:
+        s.sendall(
+            b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+            b"Content-Type: multipart/form-data; boundary=b\r\n"
+            b"Content-Length: 50000000\r\n\r\n" + b"\x00" * 1000
+        )
+        answer = read_answer(s)
+    assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
+    assert b"connection: close" in answer.lower()
+
+
+def test_chunked_upload_is_cut_as_it_streams(live):
+    with live.connect() as s:
+        s.sendall(
+            b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+            b"Content-Type: multipart/form-data; boundary=b\r\n"
+            b"Transfer-Encoding: chunked\r\n\r\n"
+        )
+        part = b'--b\r\nContent-Disposition: form-data; name="image"; filename="a"\r\n\r\n'
+        s.sendall(b"%x\r\n%s\r\n" % (len(part), part))
+        sent, refused = 0, False
+        chunk = b"\x00" * 16384
+        s.settimeout(0.05)
+        while sent < 50_000_000:  # the client would send 50 MB; the limit is 64 kB
+            try:
+                s.sendall(b"%x\r\n%s\r\n" % (len(chunk), chunk))
+                sent += len(chunk)
+            except (BrokenPipeError, ConnectionResetError, TimeoutError):
+                refused = True
+                break
+            try:
+                if s.recv(1, socket.MSG_PEEK):
+                    refused = True
+                    break
+            except TimeoutError:
+                pass
+        assert refused
+        assert sent < 5_000_000, sent  # cut near the limit, not after the whole upload
+        s.settimeout(10)
+        answer = read_answer(s)
+    assert answer.startswith(b"HTTP/1.1 413"), answer[:200]
+    assert b"connection: close" in answer.lower()
+
+
+def test_refused_before_the_body_is_read(make_settings, orientation_png):
+    """With the budget full, a request is answered 503 on its headers alone."""
+    from svc_helpers import upload  # noqa: F401
+
+    settings = make_settings(max_in_flight=1, request_timeout_s=20)
+    with Live(settings) as server:
+        admission = server.app.state.runtime.admission
+        ticket = admission.admit()  # the one slot, taken
+        try:
+            with server.connect() as s:
+                t0 = time.monotonic()
+                s.sendall(
+                    b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+                    b"Content-Type: multipart/form-data; boundary=b\r\n"
+                    b"Content-Length: 1000000\r\n\r\n"  # and no body at all
+                )
+                answer = read_answer(s)
+                elapsed = time.monotonic() - t0
+            assert answer.startswith(b"HTTP/1.1 503"), answer[:300]
+            assert b"retry-after: " in answer.lower()
+            assert b"overloaded" in answer
+            assert elapsed < 5.0
+        finally:
+            ticket.drop()
+
+
+def test_deadline_counts_from_arrival(make_settings, orientation_png):
+    """A slow upload uses up its deadline: cut when the body is in (504), not served late."""
+    settings = make_settings(request_timeout_s=1.0)
+    with Live(settings) as server:
+        head = (
+            b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+            b"Content-Type: multipart/form-data; boundary=b\r\n"
+        )
+        body = (
+            b'--b\r\nContent-Disposition: form-data; name="input"\r\n\r\norientation\r\n'
+            b'--b\r\nContent-Disposition: form-data; name="image"; filename="o.png"\r\n'
+            b"Content-Type: image/png\r\n\r\n" + orientation_png + b"\r\n--b--\r\n"
+        )
+        with server.connect() as s:
+            s.sendall(head + b"Content-Length: %d\r\n\r\n" % len(body))
+            t0 = time.monotonic()
+            half = len(body) // 2
+            s.sendall(body[:half])
+            time.sleep(1.3)  # past the deadline before the body is complete
+            s.sendall(body[half:])
+            answer = read_answer_once(s)
+            elapsed = time.monotonic() - t0
+        assert answer.startswith(b"HTTP/1.1 504"), answer[:300]
+        assert b"deadline_exceeded" in answer
+        assert elapsed < 10.0
+        metrics = server.app.state.metrics.render().decode()
+        assert 'hairnet_admission_total{result="expired",stage="read"} 1.0' in metrics
+
+
+def read_answer_once(sock: socket.socket) -> bytes:
+    sock.settimeout(15)
+    data = sock.recv(65536)
+    return data
