@@ -5,6 +5,14 @@
     python -m bench.throughput [--model DIR] [--precision fp32|int8] [--strands 1024]
                                [--seconds 4] [--rounds 3] [--clients 1,4,16]
                                [--threads N] [--workers N] [--photo]
+    python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
+
+`--burst`: N portrait requests sent at once (connections opened first, then released
+together), against the service with its default admission settings; printed per N: the
+answers by status, their latencies (p50 / p99 / max), how many 503s carried Retry-After,
+and /healthz latency polled during the burst. `--hostile`: the bad-input catalogue
+(tests/service/bad_inputs.py), slow-header connections and an oversized header, while
+/healthz is polled; its p50 / p99 / max.
 
 Ceilings (no HTTP, same thread settings as the service): `model` = the batched network
 alone (encoder, decoder, upsampling, strand decoder) at the service's max batch, run by
@@ -31,6 +39,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -149,6 +158,149 @@ def load(
     return done[0] / (time.monotonic() - t0), errors[0], done[0] + errors[0]
 
 
+class Prober:
+    """Polls GET /healthz every 10 ms in a thread; latencies in seconds."""
+
+    def __init__(self, url: str):
+        self.host, port = url.removeprefix("http://").split(":")
+        self.port = int(port)
+        self.latencies: list[float] = []
+        self.failures = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        conn = http.client.HTTPConnection(self.host, self.port, timeout=30)
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                conn.request("GET", "/healthz")
+                r = conn.getresponse()
+                r.read()
+                ok = r.status == 200
+            except (OSError, http.client.HTTPException):
+                ok = False
+                conn.close()
+                conn = http.client.HTTPConnection(self.host, self.port, timeout=30)
+            if ok:
+                self.latencies.append(time.perf_counter() - t0)
+            else:
+                self.failures += 1
+            self._stop.wait(0.01)
+        conn.close()
+
+    def __enter__(self) -> Prober:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def summary(self) -> str:
+        if not self.latencies:
+            return "no /healthz answer"
+        ms = [1000 * x for x in self.latencies]
+        return (
+            f"/healthz {len(ms)} probes: p50 {np.percentile(ms, 50):.1f} ms, "
+            f"p99 {np.percentile(ms, 99):.1f} ms, max {max(ms):.1f} ms"
+            + (f", {self.failures} failed" if self.failures else "")
+        )
+
+
+def burst(url: str, n: int, strands: int, fmt: str) -> None:
+    """N portrait requests at once; prints status counts and latencies."""
+    host, port = url.removeprefix("http://").split(":")
+    fields = {"strands": str(strands), "format": fmt}
+    body, content_type = multipart(fields, "image", "p.jpg", photo_jpeg(), "image/jpeg")
+    gate = threading.Barrier(n + 1)
+    results: list[tuple] = []
+    lock = threading.Lock()
+
+    def one() -> None:
+        conn = http.client.HTTPConnection(host, int(port), timeout=300)
+        try:
+            conn.connect()
+        finally:
+            gate.wait()
+        t0 = time.monotonic()
+        try:
+            conn.request("POST", "/reconstruct", body, {"Content-Type": content_type})
+            r = conn.getresponse()
+            r.read()
+            item = (r.status, time.monotonic() - t0, r.getheader("Retry-After"))
+        except (OSError, http.client.HTTPException) as e:
+            item = (type(e).__name__, time.monotonic() - t0, None)
+        finally:
+            conn.close()
+        with lock:
+            results.append(item)
+
+    threads = [threading.Thread(target=one, daemon=True) for _ in range(n)]
+    for t in threads:
+        t.start()
+    with Prober(url) as probe:
+        gate.wait()
+        t0 = time.monotonic()
+        for t in threads:
+            t.join()
+        wall = time.monotonic() - t0
+    counts: dict = {}
+    for status, _, _ in results:
+        counts[status] = counts.get(status, 0) + 1
+    print(f"burst of {n} ({strands} strands, {fmt}), all answered in {wall:.1f} s: {counts}")
+    for status in sorted(counts, key=str):
+        lat = [1000 * r[1] for r in results if r[0] == status]
+        extra = ""
+        if status == 503:
+            with_retry = sum(1 for r in results if r[0] == 503 and r[2])
+            retry = sorted({int(r[2]) for r in results if r[0] == 503 and r[2]})
+            extra = f", {with_retry} with Retry-After (values {retry[:6]})"
+        print(
+            f"  {status}: {len(lat)}, latency p50 {np.percentile(lat, 50):.0f} ms, "
+            f"p99 {np.percentile(lat, 99):.0f} ms, max {max(lat):.0f} ms{extra}"
+        )
+    print(f"  {probe.summary()}")
+
+
+def hostile(url: str) -> None:
+    """The bad-input catalogue, slow heads and an oversized header while /healthz is
+    polled."""
+    import socket
+    import sys
+
+    import httpx
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "service"))
+    from bad_inputs import cases
+
+    host, port = url.removeprefix("http://").split(":")
+    catalogue = cases()
+    slow = []
+    with Prober(url) as probe:
+        for _ in range(50):  # slow-header connections
+            s = socket.create_connection((host, int(port)))
+            s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+            slow.append(s)
+        try:  # an 80 MB header: cut at the head limit
+            with socket.create_connection((host, int(port)), timeout=30) as s:
+                s.sendall(b"GET /healthz HTTP/1.1\r\nX-Big: " + b"a" * 80_000_000)
+        except OSError:
+            pass
+        with httpx.Client(timeout=120) as c, ThreadPoolExecutor(4) as pool:
+            statuses = list(
+                pool.map(lambda case: c.post(url + case.path, **case.kwargs).status_code, catalogue)
+            )
+        bad = [c.name for c, st in zip(catalogue, statuses, strict=True) if st != c.status]
+        for s in slow:
+            s.close()
+    print(
+        f"hostile suite: {len(catalogue)} cases ({len(bad)} unexpected: {bad}), 50 slow heads, "
+        "an 80 MB header"
+    )
+    print(f"  {probe.summary()}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -167,8 +319,21 @@ def main() -> None:
     p.add_argument(
         "--photo", action="store_true", help="send a portrait JPEG (default: an orientation PNG)"
     )
+    p.add_argument("--burst", default=None, help="comma-separated N: N photo requests at once")
+    p.add_argument("--hostile", action="store_true", help="with --burst: the hostile suite too")
     a = p.parse_args()
     folder = model_dir(a.model)
+    if a.burst:
+        env = {"HAIRNET_MODEL_DIR": str(folder), "HAIRNET_PRECISION": a.precision}
+        with service(env) as server:
+            print(f"model {folder} ({a.precision}), default admission settings")
+            burst(server.url, 4, a.strands, a.format)  # warm
+            for n in map(int, a.burst.split(",")):
+                burst(server.url, n, a.strands, a.format)
+                time.sleep(2)
+            if a.hostile:
+                hostile(server.url)
+        return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
     )

@@ -149,12 +149,14 @@ def test_overload(base_env, tmp_path):
         )
         assert set(counts) <= {200, 503}, counts
         assert counts.get(200, 0) > 0 and counts.get(503, 0) > 0, counts
-        assert all(r[3] == "2" for r in results if r[2] == 503)
+        # Retry-After: the setting (2) until a service rate is measured, then from the rate
+        assert all(r[3] is not None and int(r[3]) >= 1 for r in results if r[2] == 503)
         assert httpx.get(srv.url + "/readyz").status_code == 200
         with httpx.Client(timeout=30) as c:
             assert reconstruct(c, srv.url).status_code == 200
         metrics = httpx.get(srv.url + "/metrics").text
-        assert 'hairnet_dropped_total{reason="queue_full"}' in metrics
+        # refused at arrival (the admission budget, service/admission.py), before the queue
+        assert 'hairnet_admission_total{result="refused",stage="arrival"}' in metrics
 
 
 # ---------------------------------------------------------------------------- faults
