@@ -6,9 +6,11 @@ admitted or refused by the middleware as soon as its headers have arrived, befor
 is read, against one bounded budget: `capacity` requests in progress at once (default
 `HAIRNET_WORKERS + HAIRNET_QUEUE_SIZE`, `HAIRNET_MAX_IN_FLIGHT` sets it). A request is also
 refused when the service rate measured over the last completions says it could not finish
-within its deadline ((in progress + 1) / rate > 0.8 × `HAIRNET_REQUEST_TIMEOUT_S`). A
-refusal is an immediate 503 `overloaded` whose `Retry-After` is the time the measured rate
-needs to free the excess.
+within its deadline ((in progress + 1) / rate > 0.8 × `HAIRNET_REQUEST_TIMEOUT_S`, only
+while others are in progress: an idle server always admits). The rate is completions per
+second of busy time (time with a request in progress), so idle gaps between requests do
+not make it look slow. A refusal is an immediate 503 `overloaded` whose `Retry-After` is
+the time the measured rate needs to free the excess.
 
 An admitted request carries a `Ticket`: its arrival, its deadline (arrival +
 `HAIRNET_REQUEST_TIMEOUT_S`) and a reference count. Each stage boundary checks the deadline
@@ -90,7 +92,10 @@ class Admission:
         self.default_retry_after = retry_after_s
         self.metrics = metrics
         self.active = 0
-        self._done: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._done: deque[float] = deque(maxlen=RATE_WINDOW)  # busy clock at completions
+        self._last_done = -math.inf  # time.monotonic() of the last completion
+        self._busy_total = 0.0  # busy seconds before the current busy period
+        self._busy_since = 0.0  # start of the current busy period (while active > 0)
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------ metrics
@@ -104,14 +109,24 @@ class Admission:
             self.metrics.service_rate.set(self.rate() or 0.0)
 
     # ------------------------------------------------------------------ rate
+    def _busy_clock(self, now: float) -> float:
+        """Seconds during which at least one request was in progress, up to `now`."""
+        return self._busy_total + (now - self._busy_since if self.active > 0 else 0.0)
+
     def rate(self, now: float | None = None) -> float | None:
-        """Completions per second over the last `RATE_WINDOW` (None: not measured yet)."""
+        """Completions per busy second over the last `RATE_WINDOW` completions (None: not
+        measured yet, or not recently)."""
         now = time.monotonic() if now is None else now
         done = list(self._done)
-        if len(done) < 4 or now - done[-1] > RATE_MAX_AGE_S:
+        if len(done) < 4 or now - self._last_done > RATE_MAX_AGE_S:
             return None
-        span = max(now, done[-1]) - done[0]
+        span = done[-1] - done[0]
         return (len(done) - 1) / span if span > 0 else None
+
+    def record(self, busy_clock: float, when: float | None = None) -> None:
+        """One completion at this busy-clock reading (tests use it to set a rate)."""
+        self._done.append(busy_clock)
+        self._last_done = time.monotonic() if when is None else when
 
     def retry_after(self, now: float | None = None) -> int:
         """Seconds until the measured rate has freed the excess (the setting without one)."""
@@ -129,10 +144,14 @@ class Admission:
         with self._lock:
             rate = self.rate(now)
             full = self.active >= self.capacity
-            late = rate is not None and (self.active + 1) / rate > (
-                self.timeout_s * PREDICT_FRACTION
+            late = (
+                rate is not None
+                and self.active > 0
+                and (self.active + 1) / rate > self.timeout_s * PREDICT_FRACTION
             )
             if not (full or late):
+                if self.active == 0:
+                    self._busy_since = now
                 self.active += 1
         if full or late:
             self.count("arrival", "refused")
@@ -151,6 +170,9 @@ class Admission:
 
     def _release(self) -> None:
         with self._lock:
+            now = time.monotonic()
+            self.record(self._busy_clock(now), now)
             self.active -= 1
-            self._done.append(time.monotonic())
+            if self.active == 0:
+                self._busy_total += now - self._busy_since
         self._gauges()

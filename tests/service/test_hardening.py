@@ -72,19 +72,35 @@ def test_retry_after_follows_the_measured_rate():
     with pytest.raises(Overloaded) as e:
         a.admit()
     assert e.value.retry_after == 7
-    now = time.monotonic()
-    a._done.extend(now - 10 + i for i in range(11))  # 1 completion a second
-    assert a.rate() == pytest.approx(1.0, rel=0.2)
+    for i in range(11):  # 1 completion per busy second
+        a.record(float(i))
+    assert a.rate() == pytest.approx(1.0)
     with pytest.raises(Overloaded) as e:
         a.admit()
     assert 1 <= e.value.retry_after <= 3  # one excess request at 1/s
     for t in tickets:
         t.drop()
-    # a rate too low for the deadline refuses even with room in the budget
+    # a rate too low for the deadline refuses even with room in the budget ...
     a = Admission(capacity=100, timeout_s=2, retry_after_s=1)
-    a._done.extend(time.monotonic() - 30 + 10 * i for i in range(4))  # 0.1/s
+    for i in range(4):
+        a.record(10.0 * i)  # 0.1/s
+    first = a.admit()  # ... but never on an idle server
     with pytest.raises(Overloaded, match="would not finish within the 2 s deadline"):
         a.admit()
+    first.drop()
+
+
+def test_idle_time_does_not_lower_the_rate():
+    from service.admission import Admission
+
+    a = Admission(capacity=10, timeout_s=30, retry_after_s=1)
+    for _ in range(5):
+        t = a.admit()
+        time.sleep(0.02)  # 20 ms of work ...
+        t.drop()
+        time.sleep(0.1)  # ... then 100 ms idle
+    rate = a.rate()
+    assert rate is not None and rate > 15, rate  # about 50/s of busy time, not 8/s
 
 
 def test_json_answers_are_written_in_pieces(make_client, orientation_png):
