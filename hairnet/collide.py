@@ -104,3 +104,41 @@ def push_rows(y, col, margin, first, depth):
     for j in range(first, p):
         if depth[j] < 0.0:
             y[0, j], y[1, j], y[2, j] = push_inside(y[0, j], y[1, j], y[2, j], col, margin, 16)
+
+
+# ------------------------------------------------------------------ rays from a camera
+@njit(cache=True, fastmath=True, nogil=True)
+def bust_spaces(cam, ell):
+    """Ray casting from a camera: its centre o (3,) in the world (R^T (0 − t) of the
+    (3, 4) camera matrix [R | t]), and per ellipsoid (K, 6) that centre in the ellipsoid's
+    unit space q (K, 3), |q|² − 1 (K,) and the inverse radii (K, 3), for `first_hit`."""
+    k_ = ell.shape[0]
+    o = np.empty(3)
+    q = np.empty((k_, 3))
+    inv = np.empty((k_, 3))
+    cq = np.empty(k_)
+    for a in range(3):
+        o[a] = -(cam[0, a] * cam[0, 3] + cam[1, a] * cam[1, 3] + cam[2, a] * cam[2, 3])
+    for e in range(k_):
+        for a in range(3):
+            inv[e, a] = 1.0 / ell[e, 3 + a]
+            q[e, a] = (o[a] - ell[e, a]) * inv[e, a]
+        cq[e] = q[e, 0] * q[e, 0] + q[e, 1] * q[e, 1] + q[e, 2] * q[e, 2] - 1.0
+    return o, q, cq, inv
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def first_hit(vx, vy, vz, q, cq, inv, limit):
+    """The first bust hit along o + t·v (v a world direction, o the camera centre of
+    `bust_spaces`), 0 < t < limit: (t, ellipsoid index) or (limit, −1)."""
+    best, part = limit, -1
+    for e in range(q.shape[0]):
+        ax, ay, az = vx * inv[e, 0], vy * inv[e, 1], vz * inv[e, 2]
+        a2 = ax * ax + ay * ay + az * az
+        b = ax * q[e, 0] + ay * q[e, 1] + az * q[e, 2]
+        disc = b * b - a2 * cq[e]
+        if disc > 0:
+            t = (-b - math.sqrt(disc)) / a2
+            if 0 < t < best:
+                best, part = t, e
+    return best, part

@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from hairnet.collide import bust_spaces, first_hit
+
 MAX_SUBSTEPS = 64  # samples of one segment in the depth buffer (a segment ≤ 45 px)
 
 
@@ -66,41 +68,6 @@ def rasterise(px, depth, spacing, zbuf, dcol, drow):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def _bust_spaces(cam, ell):
-    """The camera's centre o (3,) in the world (R^T (0 − t)), and per ellipsoid that
-    centre in its unit space q (K, 3), |q|² − 1 (K,) and the inverse radii (K, 3)."""
-    k_ = ell.shape[0]
-    o = np.empty(3)
-    q = np.empty((k_, 3))
-    inv = np.empty((k_, 3))
-    cq = np.empty(k_)
-    for a in range(3):
-        o[a] = -(cam[0, a] * cam[0, 3] + cam[1, a] * cam[1, 3] + cam[2, a] * cam[2, 3])
-    for e in range(k_):
-        for a in range(3):
-            inv[e, a] = 1.0 / ell[e, 3 + a]
-            q[e, a] = (o[a] - ell[e, a]) * inv[e, a]
-        cq[e] = q[e, 0] * q[e, 0] + q[e, 1] * q[e, 1] + q[e, 2] * q[e, 2] - 1.0
-    return o, q, cq, inv
-
-
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _first_hit(vx, vy, vz, q, cq, inv, limit):
-    """The first bust hit along o + t·v, 0 < t < limit: (t, ellipsoid) or (limit, −1)."""
-    best, part = limit, -1
-    for e in range(q.shape[0]):
-        ax, ay, az = vx * inv[e, 0], vy * inv[e, 1], vz * inv[e, 2]
-        a2 = ax * ax + ay * ay + az * az
-        b = ax * q[e, 0] + ay * q[e, 1] + az * q[e, 2]
-        disc = b * b - a2 * cq[e]
-        if disc > 0:
-            t = (-b - math.sqrt(disc)) / a2
-            if 0 < t < best:
-                best, part = t, e
-    return best, part
-
-
-@njit(cache=True, fastmath=True, nogil=True)
 def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
     """SPEC §4 visibility: in the image, and no deeper than `tol` behind the nearest of
     the hair (`zbuf` at the point's pixel) and the bust along the point's own ray.
@@ -109,7 +76,7 @@ def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
     ell : (K, 6) float64 bust ellipsoids; writes out : (m, p) bool
     """
     size = zbuf.shape[0]
-    o, q, cq, inv = _bust_spaces(cam, ell)
+    o, q, cq, inv = bust_spaces(cam, ell)
     m, p = depth.shape
     for i in range(m):
         for j in range(p):
@@ -124,7 +91,7 @@ def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
                 continue
             # the first bust hit on the segment camera → point, as a fraction of it
             vx, vy, vz = points[i, j, 0] - o[0], points[i, j, 1] - o[1], points[i, j, 2] - o[2]
-            first, _ = _first_hit(vx, vy, vz, q, cq, inv, 1.0)
+            first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
             # depth grows linearly along that segment, from 0 at the camera to d
             out[i, j] = first >= 1.0 or d <= first * d + tol
 
@@ -463,7 +430,7 @@ def silhouette(cam, ell, face, focal, size, out):
     cam : (3, 4) float64; ell : (K, 6) float64; face : index of the face ellipsoid
     writes out : (2, size, size) float32 0 / 1: [0] bust, [1] front half of the face
     """
-    o, q, cq, inv = _bust_spaces(cam, ell)
+    o, q, cq, inv = bust_spaces(cam, ell)
     scale = 256.0 / size
     for r in range(size):
         for c in range(size):
@@ -472,7 +439,7 @@ def silhouette(cam, ell, face, focal, size, out):
             wx = ux * cam[0, 0] + uy * cam[1, 0] - cam[2, 0]  # R^T (ux, uy, −1)
             wy = ux * cam[0, 1] + uy * cam[1, 1] - cam[2, 1]
             wz = ux * cam[0, 2] + uy * cam[1, 2] - cam[2, 2]
-            best, part = _first_hit(wx, wy, wz, q, cq, inv, np.inf)
+            best, part = first_hit(wx, wy, wz, q, cq, inv, np.inf)
             out[0, r, c] = 1.0 if part >= 0 else 0.0
             front = False
             if part == face:

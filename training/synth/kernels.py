@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hairnet.collide import colliders, outside, push_inside
+from hairnet.collide import bust_spaces, colliders, first_hit, outside, push_inside
 
 
 @njit(cache=True, fastmath=True)
@@ -312,20 +312,7 @@ def body_depth(cam, focal, ell, size, image_size):
     ~2 ms per 256×256 view, against ~10 ms for the numpy (size, size, 3) temporaries.
     """
     out = np.full((size, size), np.inf)
-    # camera origin in the world: R^T (0 − t), the camera sitting at the scene's origin
-    ox = -(cam[0, 0] * cam[0, 3] + cam[1, 0] * cam[1, 3] + cam[2, 0] * cam[2, 3])
-    oy = -(cam[0, 1] * cam[0, 3] + cam[1, 1] * cam[1, 3] + cam[2, 1] * cam[2, 3])
-    oz = -(cam[0, 2] * cam[0, 3] + cam[1, 2] * cam[1, 3] + cam[2, 2] * cam[2, 3])
-    # per ellipsoid: the origin in its normalised space, |o|² − 1, inverse radii
-    k_ = ell.shape[0]
-    o = np.empty((k_, 3))
-    oc = np.empty(k_)
-    inv = 1.0 / ell[:, 3:6]
-    for k in range(k_):
-        o[k, 0] = (ox - ell[k, 0]) / ell[k, 3]
-        o[k, 1] = (oy - ell[k, 1]) / ell[k, 4]
-        o[k, 2] = (oz - ell[k, 2]) / ell[k, 5]
-        oc[k] = o[k, 0] * o[k, 0] + o[k, 1] * o[k, 1] + o[k, 2] * o[k, 2] - 1.0
+    _, q, cq, inv = bust_spaces(cam, ell)
     scale = image_size / size
     half = image_size / 2
     for r in range(size):
@@ -338,15 +325,6 @@ def body_depth(cam, focal, ell, size, image_size):
             wx = ux * cam[0, 0] + uy * cam[1, 0] + uz * cam[2, 0]
             wy = ux * cam[0, 1] + uy * cam[1, 1] + uz * cam[2, 1]
             wz = ux * cam[0, 2] + uy * cam[1, 2] + uz * cam[2, 2]
-            best = np.inf
-            for k in range(k_):
-                ax, ay, az = wx * inv[k, 0], wy * inv[k, 1], wz * inv[k, 2]
-                a = ax * ax + ay * ay + az * az
-                b = ax * o[k, 0] + ay * o[k, 1] + az * o[k, 2]
-                disc = b * b - a * oc[k]
-                if disc > 0:
-                    t = (-b - math.sqrt(disc)) / a
-                    if 0 < t < best:
-                        best = t
+            best, _ = first_hit(wx, wy, wz, q, cq, inv, np.inf)
             out[r, c] = best * -uz
     return out
