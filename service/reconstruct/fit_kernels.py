@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from hairnet.collide import bust_spaces, first_hit
+from hairnet.polyline import resample_into
 
 MAX_SUBSTEPS = 64  # samples of one segment in the depth buffer (a segment ≤ 45 px)
 
@@ -125,33 +126,6 @@ def _back_project(cam, focal, half, c, r, d, path, k):
     zc = -d - cam[2, 3]
     for a in range(3):
         path[k, a] = cam[0, a] * xc + cam[1, a] * yc + cam[2, a] * zc
-
-
-@njit(cache=True, fastmath=True, nogil=True)
-def _resample(path, k, out, i, arc):
-    """The polyline path[:k] resampled to out[i] (p points, even arc length).
-
-    arc : (≥ k,) float64 scratch
-    """
-    p = out.shape[1]
-    arc[0] = 0.0
-    for j in range(1, k):
-        dx = path[j, 0] - path[j - 1, 0]
-        dy = path[j, 1] - path[j - 1, 1]
-        dz = path[j, 2] - path[j - 1, 2]
-        arc[j] = arc[j - 1] + math.sqrt(dx * dx + dy * dy + dz * dz)
-    total = arc[k - 1]
-    seg = 0
-    for j in range(p):
-        s = total * j / (p - 1)
-        while seg < k - 2 and arc[seg + 1] < s:
-            seg += 1
-        span = arc[seg + 1] - arc[seg] if k > 1 else 0.0
-        f = (s - arc[seg]) / span if span > 1e-12 else 0.0
-        f = min(max(f, 0.0), 1.0)
-        nxt = min(seg + 1, k - 1)
-        for a in range(3):
-            out[i, j, a] = path[seg, a] + f * (path[nxt, a] - path[seg, a])
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -313,7 +287,7 @@ def trace_strands(
             for d in range(3):
                 path[1, d] = path[0, d]
             k = 2
-        _resample(path, k, out, i, arc)
+        resample_into(path, k, out, i, arc)
 
 
 @njit(cache=True, fastmath=True, nogil=True)

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from hairnet.collide import bust_spaces, colliders, first_hit, outside, push_inside
+from hairnet.polyline import resample_into
 
 
 @njit(cache=True, fastmath=True)
@@ -132,25 +133,9 @@ def resample(strands, points):
     """
     n, p, _ = strands.shape
     out = np.empty((n, points, 3))
-    cum = np.empty(p)
+    arc = np.empty(p)
     for i in range(n):
-        cum[0] = 0.0
-        for j in range(1, p):
-            dx = strands[i, j, 0] - strands[i, j - 1, 0]
-            dy = strands[i, j, 1] - strands[i, j - 1, 1]
-            dz = strands[i, j, 2] - strands[i, j - 1, 2]
-            cum[j] = cum[j - 1] + math.sqrt(dx * dx + dy * dy + dz * dz)
-        total = cum[p - 1]
-        j = 0
-        for s in range(points):
-            target = total * s / (points - 1)
-            while j < p - 2 and cum[j + 1] < target:
-                j += 1
-            seg = cum[j + 1] - cum[j]
-            w = (target - cum[j]) / seg if seg > 0 else 0.0
-            w = min(max(w, 0.0), 1.0)
-            for a in range(3):
-                out[i, s, a] = strands[i, j, a] * (1 - w) + strands[i, j + 1, a] * w
+        resample_into(strands[i], p, out, i, arc)
     return out
 
 
