@@ -30,6 +30,13 @@ pytestmark = pytest.mark.skipif(
 )
 
 
+def run_check(*args: str) -> subprocess.CompletedProcess:
+    """tools/blender/check.py in background Blender with these arguments."""
+    script = str(ROOT / "tools/blender/check.py")
+    command = [BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python", script]
+    return subprocess.run([*command, "--", *args], capture_output=True, text=True, timeout=300)
+
+
 def test_addon_builds_hair_and_imports(tmp_path):
     pxr = pytest.importorskip("pxr")
     n = 1500
@@ -44,35 +51,12 @@ def test_addon_builds_hair_and_imports(tmp_path):
         usd.dumps(strands[:300], groom=Groom.of(grid.root_uv()[:300], grid.guides()[:300]))
     )
     site = os.path.dirname(os.path.dirname(pxr.__file__))
-    run = subprocess.run(
-        [
-            BLENDER,
-            "-b",
-            "--factory-startup",
-            "--python-exit-code",
-            "1",
-            "--python",
-            str(ROOT / "tools/blender/check.py"),
-            "--",
-            "--answer",
-            str(tmp_path / "answer.glb"),
-            "--strands",
-            str(n),
-            "--glb",
-            str(tmp_path / "hair.glb"),
-            "--usd",
-            str(tmp_path / "hair.usdc"),
-            "--usd-strands",
-            "300",
-            "--site",
-            site,
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    run = run_check(
+        "--answer", str(tmp_path / "answer.glb"), "--strands", str(n),
+        "--glb", str(tmp_path / "hair.glb"),
+        "--usd", str(tmp_path / "hair.usdc"), "--usd-strands", "300",
+        "--site", site, "--out", str(tmp_path),
+    )  # fmt: skip
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
     results = json.loads((tmp_path / "results.json").read_text())
     failed = {k: v for k, v in results["checks"].items() if not v["ok"]}
@@ -113,26 +97,8 @@ def test_alembic_round_trip_or_reason(tmp_path):
     (tmp_path / "answer.glb").write_bytes(
         gltf.dumps(make_strands(n, 100), bust_mesh=Bust().mesh(), groom=groom)
     )
-    run = subprocess.run(
-        [
-            BLENDER,
-            "-b",
-            "--factory-startup",
-            "--python-exit-code",
-            "1",
-            "--python",
-            str(ROOT / "tools/blender/check.py"),
-            "--",
-            "--answer",
-            str(tmp_path / "answer.glb"),
-            "--strands",
-            str(n),
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    run = run_check(
+        "--answer", str(tmp_path / "answer.glb"), "--strands", str(n), "--out", str(tmp_path)
     )
     assert run.returncode == 0, run.stdout[-3000:]
     checks = json.loads((tmp_path / "results.json").read_text())["checks"]
