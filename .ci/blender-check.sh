@@ -19,7 +19,7 @@ if ! command -v blender >/dev/null; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq blender >/dev/null
 fi
-make -s setup
+make -s setup-dev   # skimage (the portrait) is a dev dependency; make test needs it next anyway
 PY=$ROOT/.venv/bin/python
 mkdir -p "$OUT"
 
