@@ -45,27 +45,51 @@ class StrandGrid:
 
     def root_uv(self) -> np.ndarray:
         """Scalp (u, v) of every strand's cell centre (SPEC §2). returns : (n, 2) float32"""
-        row, col = np.divmod(self.cells, self.width)
-        return np.stack([(col + 0.5) / self.width, (row + 0.5) / self.height], 1).astype(np.float32)
+        u, v = cell_uv(self.cells, self.height, self.width)
+        return np.stack([u, v], 1).astype(np.float32)
 
     def guides(self) -> np.ndarray:
         """Which strands are guides (the groom's `groom_guide`). returns : (n,) bool
 
         Grids no finer than the decoder's 32×32 decode every strand from its own feature
         cell: all are guides. On finer grids the guide of a 32×32 cell is the strand
-        nearest its centre (the rule of `fit.plan_guides`); the rest are interpolated.
+        nearest its centre (`nearest_per_cell`, as the fitting picks its guides); the rest
+        are interpolated.
         """
         if max(self.height, self.width) <= GRID:
             return np.ones(self.count, bool)
-        uv = self.root_uv().astype(np.float64) * GRID - 0.5  # decoder-cell coordinates
-        cell = np.clip(np.round(uv), 0, GRID - 1)
-        dist = ((uv - cell) ** 2).sum(axis=1)
-        flat = (cell[:, 1] * GRID + cell[:, 0]).astype(np.int64)
-        order = np.lexsort((dist, flat))  # per decoder cell, nearest first
-        first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
         guide = np.zeros(self.count, bool)
-        guide[first] = True
+        guide[nearest_per_cell(*cell_uv(self.cells, self.height, self.width), GRID)[0]] = True
         return guide
+
+
+def cell_uv(cells: np.ndarray, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Scalp (u, v) of the centres of `cells` (row-major flat indices) of an H×W grid.
+
+    returns : u, v (n,) float64, the half-pixel convention of docs/ARCHITECTURE.md
+    """
+    row, col = np.divmod(np.asarray(cells, np.int64), width)
+    return (col + 0.5) / width, (row + 0.5) / height
+
+
+def nearest_per_cell(
+    u: np.ndarray, v: np.ndarray, side: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per cell of a side×side grid over the scalp, the strand nearest its centre.
+
+    u, v : (n,) float scalp coordinates of the strands
+    returns : first (k,) int64 indices of the chosen strands, one per occupied cell, in
+        cell order; flat (n,) int64 cell of every strand (row-major); gx, gy (n,) float64
+        every strand's position in cell units (cell centres at integers)
+    """
+    gx, gy = u * side - 0.5, v * side - 0.5
+    bx = np.clip(np.round(gx), 0, side - 1).astype(np.int64)
+    by = np.clip(np.round(gy), 0, side - 1).astype(np.int64)
+    dist = (gx - bx) ** 2 + (gy - by) ** 2
+    flat = by * side + bx
+    order = np.lexsort((dist, flat))  # per cell, nearest first
+    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+    return first.astype(np.int64), flat, gx, gy
 
 
 def grid_side(strands: int, valid_fraction: float) -> int:

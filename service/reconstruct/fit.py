@@ -51,6 +51,7 @@ from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
 
 from . import fit_kernels as k
+from .density import cell_uv, nearest_per_cell
 
 GUIDE_SIDE = 32  # guide cells per side on dense grids (the network's own resolution)
 
@@ -109,25 +110,18 @@ def plan_guides(height: int, width: int, cells: np.ndarray, params: FitParams) -
     """The guides of the strands at `cells` of an H×W scalp grid (see the module)."""
     cells = np.asarray(cells, np.int64)
     n = len(cells)
-    row, col = cells // width, cells % width
-    u, v = (col + 0.5) / width, (row + 0.5) / height
     if max(height, width) <= params.direct_side:
+        row, col = np.divmod(cells, width)
         table = np.full((height, width), -1, np.int64)
         table.flat[cells] = np.arange(n)
         return Guides(np.arange(n), table, cells.copy(), col.astype(float), row.astype(float))
     g = GUIDE_SIDE
-    gx, gy = u * g - 0.5, v * g - 0.5
-    bx, by = np.clip(np.round(gx), 0, g - 1).astype(np.int64), np.clip(np.round(gy), 0, g - 1)
-    by = by.astype(np.int64)
-    dist = (gx - bx) ** 2 + (gy - by) ** 2
-    flat = by * g + bx
-    order = np.lexsort((dist, flat))  # per cell, nearest first
-    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+    first, flat, gx, gy = nearest_per_cell(*cell_uv(cells, height, width), g)
     table = np.full((g, g), -1, np.int64)
     table.flat[flat[first]] = np.arange(len(first))
     own = np.full(n, -1, np.int64)
     own[first] = flat[first]
-    return Guides(first.astype(np.int64), table, own, gx, gy)
+    return Guides(first, table, own, gx, gy)
 
 
 class GuideCache:
