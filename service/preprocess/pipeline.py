@@ -207,18 +207,8 @@ def preprocess(
     clock.lap("mask")
 
     grey = cv2.cvtColor(crop_rgb, cv2.COLOR_RGB2GRAY)
-    field_an = orientation_field.estimate_orientation(
-        grey,
-        hair_an,
-        s.bank,
-        s.min_confidence,
-        s.smooth_sigma,
-        s.fill_sigma,
-        s.boundary_px * n / IMAGE_SIZE,
-    )
+    phi_256 = network_directions(grey, hair_an, s)
     hair_256 = cv2.resize(soft, (IMAGE_SIZE, IMAGE_SIZE), interpolation=cv2.INTER_AREA) > 0.5
-    weight = hair_an * (0.05 + field_an.confidence)
-    phi_256 = orientation_field.downsample_field(field_an.phi, weight, IMAGE_SIZE)
     clock.lap("orientation")
 
     depth = body_depth(head.view, s.bust or _DEFAULT_BUST)
@@ -256,6 +246,22 @@ def preprocess(
         face_source=found.detection.source,
         debug_png=pngs,
     )
+
+
+def network_directions(grey: np.ndarray, hair: np.ndarray, s: PreprocessSettings) -> np.ndarray:
+    """The Gabor orientation of the hair in the analysis frame, at the network's 256 px.
+
+    grey : (N, N) uint8 analysis-frame picture; hair : (N, N) bool region
+    returns : (256, 256) float32 φ radians in [0, π) (SPEC §5); also what training's
+        photo-made inputs use (training.synth.photo)
+    """
+    n = grey.shape[0]
+    field_an = orientation_field.estimate_orientation(
+        grey, hair, s.bank, s.min_confidence, s.smooth_sigma, s.fill_sigma,
+        s.boundary_px * n / IMAGE_SIZE,
+    )  # fmt: skip
+    weight = hair * (0.05 + field_an.confidence)
+    return orientation_field.downsample_field(field_an.phi, weight, IMAGE_SIZE)
 
 
 def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

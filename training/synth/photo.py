@@ -15,6 +15,7 @@ render's: the photo pipeline's mask is a separate stage with its own errors.
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import cv2
 import numpy as np
@@ -29,6 +30,7 @@ from .grow import Hairstyle
 GROUPS = 12  # strand brightness groups
 
 
+@cache
 def _settings():
     # the service's defaults, so that training sees the estimator the service runs
     from service.preprocess.pipeline import PreprocessSettings
@@ -99,16 +101,9 @@ def photo_directions(grey: np.ndarray, hair: np.ndarray) -> np.ndarray:
     grey : (N, N) uint8 picture; hair : (N, N) bool region
     returns : (256, 256) float32 φ radians in [0, π) (SPEC §5)
     """
-    from service.preprocess import orientation_field
+    from service.preprocess.pipeline import network_directions
 
-    s = _settings()
-    n = grey.shape[0]
-    field = orientation_field.estimate_orientation(
-        grey, hair, s.bank, s.min_confidence, s.smooth_sigma, s.fill_sigma,
-        s.boundary_px * n / IMAGE_SIZE,
-    )  # fmt: skip
-    weight = hair * (0.05 + field.confidence)
-    return orientation_field.downsample_field(field.phi, weight, IMAGE_SIZE)
+    return network_directions(grey, hair, _settings())
 
 
 def photo_image(
