@@ -22,20 +22,12 @@ import time
 
 import numpy as np
 
+from hairnet import orientation
 from hairnet.camera import View
 from hairnet.render import body_depth
 from hairnet.scalp import grid_scalp
 
 BATCH = 8
-
-
-def _label_snapped(images: np.ndarray) -> np.ndarray:
-    """(N, 3, 256, 256) uint8 shard images → float32 SPEC §5 inputs, the label snapped to
-    {0, 0.5, 1} as `hairnet.orientation.from_bgr8` snaps an upload's."""
-    x = images.astype(np.float32) / 255.0
-    red = x[:, 2]
-    x[:, 2] = np.select([red > 0.75, red > 0.25], [1.0, 0.5], 0.0)
-    return x
 
 
 def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -> dict:
@@ -70,7 +62,8 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
         chunk = samples[start : start + BATCH]
         raw = np.stack([ds.images[h, v] for h, v in chunk])
         net_in = raw.astype(np.float32) / 255.0  # what training feeds the network
-        inputs = _label_snapped(raw)
+        # the label snapped to {0, 0.5, 1} as an uploaded orientation PNG's is
+        inputs = [orientation.from_bgr8(x.transpose(1, 2, 0)) for x in raw]
         positions, curvatures = model.strand_decode(model.decode(model.encode(net_in)))
         for g, (h, v) in enumerate(chunk):
             pos = positions[g].reshape(positions.shape[1], -1)
