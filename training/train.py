@@ -174,7 +174,10 @@ def parse_args(argv: list[str]) -> tuple[TrainConfig, bool, dict]:
 
 
 # ------------------------------------------------------------------------------ helpers
-def learning_rate(cfg: TrainConfig, step: int) -> float:
+def learning_rate(cfg: TrainConfig, step: int, elapsed_minutes: float = 0.0) -> float:
+    """The rate at `step`. With a time budget (`max_minutes`) the cosine runs on whichever
+    is further along, steps or minutes, so a chunk on a slow or shared machine still ends
+    annealed instead of being cut off at a high rate."""
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
     if cfg.lr_schedule == "constant":
@@ -182,7 +185,10 @@ def learning_rate(cfg: TrainConfig, step: int) -> float:
     if cfg.lr_schedule == "step":
         return cfg.lr * cfg.step_gamma ** (step // cfg.step_every)
     if cfg.lr_schedule == "cosine":
-        t = min(1.0, (step - cfg.warmup_steps) / max(1, cfg.max_steps - cfg.warmup_steps))
+        t = (step - cfg.warmup_steps) / max(1, cfg.max_steps - cfg.warmup_steps)
+        if cfg.max_minutes > 0:
+            t = max(t, elapsed_minutes / cfg.max_minutes)
+        t = min(1.0, t)
         return cfg.min_lr + 0.5 * (1.0 + math.cos(math.pi * t)) * (cfg.lr - cfg.min_lr)
     raise ValueError(f"unknown lr_schedule {cfg.lr_schedule!r}")
 
@@ -402,7 +408,7 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         for raw in loader:
             t0 = time.time()
             batch = to_device(raw, cfg.device, cfg.channels_last)
-            lr = learning_rate(cfg, step)
+            lr = learning_rate(cfg, step, (time.time() - t_start) / 60.0)
             for group in optimizer.param_groups:
                 group["lr"] = lr
             with autocast(cfg):

@@ -7,27 +7,32 @@ the view it was seen from:
 1. **Guides.** Grids up to 48×48 cells fit every strand; denser grids fit one guide per
    cell of a 32×32 grid over the scalp's (u, v) (the strand nearest the cell's centre)
    and pass the change on to the others by the bilinear map that upsamples the features.
-2. **Visibility.** The guides are projected with the SPEC camera and rasterised into a
-   depth buffer (segments, nearest wins); a point is visible (SPEC §4) when it lies in
-   the image and no more than 5 cm behind the nearest of that buffer and the bust along
-   its own ray.
-3. **Tracing.** From each guide's first visible point on the hair region, its path is
-   traced again in 2D along the input's direction field (midpoint rule), one step per
-   predicted segment with that segment's own 2D length; of the field's two directions
-   the one agreeing with the predicted segment (and the previous step) is taken, which
-   resolves the 180° ambiguity with the prediction. Each traced point is back-projected
-   at the network's depth of the point it replaces, so the depth along the strand is the
-   network's, re-parametrised by arc length. Tracing stops (a) where the region ends:
-   the strand is shortened there; (b) where the prediction goes out of sight: the rest
-   keeps the network's shape, moved by the last point's change faded out (smoothstep)
-   over `fade` metres; (c) where the prediction ends with the field still inside the
-   region: the strand goes on along the field at its last depth until the region's edge,
-   by at most `extend_fraction` of its length and `extend_max` metres, and only over hair
-   no predicted strand covers (a layer that ends on other hair keeps its length). A guide seen only
-   off the hair region is cut where it comes into view. Shortened strands keep at least
-   `min_length`. The path is resampled to 100 points by arc length.
-4. **Blending.** The change (fitted − predicted, point by point) of a traced guide is
-   its own; a guide cell that was not traced takes the Gaussian-weighted (σ =
+   The guides are smoothed along their length first, as refinement will smooth them
+   (the raw network steps are noisy; their summed 2D lengths would overshoot).
+2. **The top layer.** The guides are projected with the SPEC camera and rasterised into
+   a depth buffer (segments, nearest wins); a point is traced while it lies in the image,
+   in front of the bust and no more than `top_layer` (1 cm) behind the front-most hair:
+   the input's field is the top layer's flow, not that of the hair beneath it.
+3. **Tracing.** From each guide's first top-layer point on the hair region, its path is
+   traced again in 2D (midpoint rule), one step per predicted segment with that
+   segment's own 2D length. Each step keeps the predicted direction where it lies within
+   `max_deviation_deg` of the field and is turned to that angle from the field where it
+   lies further off (the network already follows the field about as closely as the true
+   strands do; a prediction across the flow is turned into it); of the field's two
+   directions the one agreeing with the prediction is taken, which resolves the 180°
+   ambiguity. Each traced point is back-projected at the network's depth of the point it
+   replaces, so the depth along the strand is the network's, re-parametrised by arc
+   length. Tracing stops (a) where the region ends: the strand is shortened there; (b)
+   where the prediction leaves the top layer: the rest keeps the network's shape, moved
+   by the last point's change faded out (smoothstep) over `fade` metres; (c) where the
+   prediction ends with the field still inside the region: the strand goes on along the
+   field at its last depth until the region's edge, by at most `extend_fraction` of its
+   length and `extend_max` metres, and only over hair no predicted strand covers (a layer
+   that ends on other hair keeps its length). A guide seen only off the hair region is cut
+   where it comes into view. Shortened strands keep at least `min_length`. The path is
+   resampled to 100 points by arc length.
+4. **Blending.** The change (fitted − smoothed prediction, point by point) of a traced
+   guide is its own; a guide cell that was not traced takes the Gaussian-weighted (σ =
    `blend_sigma` cells, `blend_radius` cells around) mean of its traced neighbours'
    changes, the weights summed to at least 1 so that the change fades out away from
    the seen hair; a strand with no traced guide near keeps the network's shape exactly.
@@ -39,6 +44,7 @@ about as much again at 9K (1K guides, the change sampled per strand), see bench/
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -49,6 +55,7 @@ import numpy as np
 from hairnet import orientation
 from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
+from hairnet.strands import smooth
 
 from . import fit_kernels as k
 from .density import cell_uv, nearest_per_cell
@@ -61,13 +68,15 @@ class FitParams:
     """Lengths in metres; blend_* in guide cells; direct_side: grids up to this side fit
     every strand."""
 
-    tolerance: float = 0.05  # SPEC §4 visibility
+    tolerance: float = 0.05  # SPEC §4 visibility: what is shortened, extended, faded
+    top_layer: float = 0.01  # behind the front-most hair: what follows the field
     fade: float = 0.03
     extend_fraction: float = 0.5
     extend_max: float = 0.10
     min_length: float = 0.01
     max_extra_steps: int = 200
-    keep: float = 1.0
+    max_deviation_deg: float = 25.0
+    smooth_sigma: float = 1.5  # points, as refinement smooths (raw steps are noisy)
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False
     blend_sigma: float = 1.0
@@ -168,6 +177,7 @@ def trace(
     """
     guides = np.ascontiguousarray(guides, np.float32)
     m, p = guides.shape[:2]
+    dev = math.radians(params.max_deviation_deg)
     cos_phi, sin_phi, hair = hair_field(image)
     cam = camera_matrix(view)
     half = IMAGE_SIZE / 2
@@ -179,8 +189,10 @@ def trace(
     drow = np.zeros_like(dcol)
     k.rasterise(px, depth, 1.0, zbuf, dcol, drow)
     visible = np.empty((m, p), np.bool_)
+    top = np.empty((m, p), np.bool_)
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     k.visible_points(guides, px, depth, zbuf, cam, ell, params.tolerance, visible)
+    k.visible_points(guides, px, depth, zbuf, cam, ell, params.top_layer, top)
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
     if params.extend_over_strands:
@@ -189,9 +201,10 @@ def trace(
         seen = np.isfinite(zbuf).astype(np.uint8)
         covered = cv2.morphologyEx(seen, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
     k.trace_strands(
-        guides, px, depth, visible, cos_phi, sin_phi, hair, cam,
+        guides, px, depth, visible, top, cos_phi, sin_phi, hair, cam,
         FOCAL_PX, half, params.fade, params.extend_fraction, params.extend_max,
-        params.min_length, params.max_extra_steps, params.keep, covered, fitted, traced,
+        params.min_length, params.max_extra_steps, math.cos(dev), math.sin(dev), covered,
+        fitted, traced,
     )  # fmt: skip
     return fitted, traced
 
@@ -212,10 +225,11 @@ def change(
     none = Change(np.full(n, -1, np.int64), np.zeros((0, p, 3), np.float32), 0)
     if not (image[2] == orientation.LABEL_HAIR).any():
         return none
-    fitted, traced = trace(predicted, image, view, bust, params)
+    base = smooth(predicted, params.smooth_sigma)  # the shape refinement will keep
+    fitted, traced = trace(base, image, view, bust, params)
     if not traced.any():
         return none
-    delta = np.where(traced[:, None, None], fitted - predicted, np.float32(0))
+    delta = np.where(traced[:, None, None], fitted - base, np.float32(0))
     h, w = plan.table.shape
     grid = np.empty((h, w, p, 3), np.float32)
     has = np.empty((h, w), np.bool_)

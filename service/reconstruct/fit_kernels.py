@@ -111,6 +111,16 @@ def _field(cos_phi, sin_phi, c, r, rc, rr):
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
+def _within(uc, ur, fc, fr, cos_dev, sin_dev):
+    """The unit direction u where it is within the deviation of the field's unit f (both
+    (dcol, drow), f·u ≥ 0), else f turned toward u by exactly that deviation."""
+    if uc * fc + ur * fr >= cos_dev:
+        return uc, ur
+    s = sin_dev if fc * ur - fr * uc >= 0.0 else -sin_dev  # which side of f u lies
+    return fc * cos_dev - fr * s, fc * s + fr * cos_dev
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
 def _in_hair(hair, c, r):
     size = hair.shape[0]
     if c < 0 or r < 0 or c >= size or r >= size:
@@ -134,6 +144,7 @@ def trace_strands(
     px,
     depth,
     visible,
+    top,
     cos_phi,
     sin_phi,
     hair,
@@ -145,7 +156,8 @@ def trace_strands(
     extend_max,
     min_length,
     max_extra,
-    keep,
+    cos_dev,
+    sin_dev,
     covered,
     out,
     traced,
@@ -153,12 +165,15 @@ def trace_strands(
     """Re-trace every strand's visible part along the field (method: `fit`).
 
     strands : (m, p, 3) float32 metres; px, depth, visible : their projection and
-        visibility; cos_phi, sin_phi : (S, S) float32 the field's direction (SPEC §5
+        visibility (SPEC §4); top : (m, p) bool points on the top layer, whose direction
+        the field shows; cos_phi, sin_phi : (S, S) float32 the field's direction (SPEC §5
         channels: 2·ch0 − 1 and ch1); hair : (S, S) bool hair region
     fade : metres of arc length over which a hidden remainder returns to the prediction
     extend_fraction, extend_max : cap on the length added (fraction of the strand; metres)
     min_length : metres a shortened strand keeps at least; max_extra : extension steps
-    keep : weight of the predicted segment's direction against the field's (unit each)
+    cos_dev, sin_dev : cosine and sine of the largest angle a traced step may keep from
+        the field: the predicted direction is kept where it is closer than that, else
+        turned to that angle (cos_dev 1: the field's own direction)
     covered : (S, S) bool pixels the predicted strands already cover; an extension stops
         where it runs into them (it fills uncovered hair, it does not lengthen layers that
         end under or over other strands); an all-False array extends to the region's edge
@@ -210,12 +225,15 @@ def trace_strands(
                 if step > 1e-6:
                     rc += sc / step
                     rr += sr / step
-                tc, tr = _field(cos_phi, sin_phi, c, r, rc, rr)  # midpoint rule
-                tc, tr = _field(cos_phi, sin_phi, c + 0.5 * step * tc, r + 0.5 * step * tr, tc, tr)
-                if step > 1e-6 and keep > 0.0:  # lean toward the prediction's own step
-                    tc, tr = tc + keep * sc / step, tr + keep * sr / step
-                    norm = 1.0 / max(math.sqrt(tc * tc + tr * tr), 1e-12)
-                    tc, tr = tc * norm, tr * norm
+                if top[i, j + 1] or step <= 1e-6:
+                    tc, tr = _field(cos_phi, sin_phi, c, r, rc, rr)  # midpoint rule
+                    tc, tr = _field(
+                        cos_phi, sin_phi, c + 0.5 * step * tc, r + 0.5 * step * tr, tc, tr
+                    )
+                    if step > 1e-6:
+                        tc, tr = _within(sc / step, sr / step, tc, tr, cos_dev, sin_dev)
+                else:  # under the top layer: the picture shows another strand's flow
+                    tc, tr = sc / step, sr / step
                 nc, nr = c + step * tc, r + step * tr
                 if not _in_hair(hair, nc, nr):
                     break  # the region ends: so does the strand

@@ -10,7 +10,7 @@ import torch
 from training.export import export, sha256
 from training.losses import HairLoss
 from training.model import HairNet
-from training.train import parse_args, train
+from training.train import learning_rate, parse_args, train
 
 FAST = ["--max_steps", "6", "--eval_interval", "3", "--ckpt_interval", "3", "--batch_size", "2",
         "--eval_samples", "4"]  # fmt: skip
@@ -94,6 +94,17 @@ def test_resume_cannot_change_the_network(run, shards):
     out, _ = run
     with pytest.raises(SystemExit, match="width is fixed by the checkpoint"):
         train(*config(shards, out, "--resume", "--width", "0.25"))
+
+
+def test_cosine_follows_the_time_budget():
+    """With max_minutes the rate anneals by the clock too: a slow chunk ends at min_lr."""
+    cfg = parse_args(["--config", "configs/smoke.json", "--lr_schedule", "cosine",
+                      "--max_steps", "1000", "--warmup_steps", "0",
+                      "--max_minutes", "10"])[0]  # fmt: skip
+    assert learning_rate(cfg, 10, 0.0) > 0.99 * cfg.lr  # early by both measures
+    assert learning_rate(cfg, 10, 5.0) == pytest.approx(0.5 * (cfg.lr + cfg.min_lr))
+    assert learning_rate(cfg, 10, 10.0) == pytest.approx(cfg.min_lr)
+    assert learning_rate(cfg, 1000, 0.0) == pytest.approx(cfg.min_lr)  # steps still count
 
 
 def test_time_budget_ends_with_checkpoint(shards, tmp_path):
