@@ -191,8 +191,9 @@ def trace(
     visible = np.empty((m, p), np.bool_)
     top = np.empty((m, p), np.bool_)
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    k.visible_points(guides, px, depth, zbuf, cam, ell, params.tolerance, visible)
-    k.visible_points(guides, px, depth, zbuf, cam, ell, params.top_layer, top)
+    k.visible_points(
+        guides, px, depth, zbuf, cam, ell, params.tolerance, params.top_layer, visible, top
+    )
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
     if params.extend_over_strands:

@@ -69,12 +69,13 @@ def rasterise(px, depth, spacing, zbuf, dcol, drow):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
+def visible_points(points, px, depth, zbuf, cam, ell, tol, top_tol, out, top):
     """SPEC §4 visibility: in the image, and no deeper than `tol` behind the nearest of
-    the hair (`zbuf` at the point's pixel) and the bust along the point's own ray.
+    the hair (`zbuf` at the point's pixel) and the bust along the point's own ray; the
+    top layer: visible and no deeper than `top_tol` behind the nearest hair.
 
     points : (m, p, 3) float32 metres; px, depth : their projection; zbuf : (S, S)
-    ell : (K, 6) float64 bust ellipsoids; writes out : (m, p) bool
+    ell : (K, 6) float64 bust ellipsoids; writes out, top : (m, p) bool
     """
     size = zbuf.shape[0]
     o, q, cq, inv = bust_spaces(cam, ell)
@@ -84,6 +85,7 @@ def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
             col = int(math.floor(px[i, j, 0]))
             row = int(math.floor(px[i, j, 1]))
             d = depth[i, j]
+            top[i, j] = False
             if not ((d > 0) & (col >= 0) & (col < size) & (row >= 0) & (row < size)):
                 out[i, j] = False
                 continue
@@ -95,6 +97,7 @@ def visible_points(points, px, depth, zbuf, cam, ell, tol, out):
             first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
             # depth grows linearly along that segment, from 0 at the camera to d
             out[i, j] = first >= 1.0 or d <= first * d + tol
+            top[i, j] = out[i, j] and d <= zbuf[row, col] + top_tol
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
