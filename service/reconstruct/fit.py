@@ -325,28 +325,47 @@ def reprojection(
 
 
 def draw_over(
-    background_bgr: np.ndarray, strands: np.ndarray, view: View, max_strands: int = 3000
+    background_bgr: np.ndarray,
+    strands: np.ndarray,
+    view: View,
+    max_strands: int = 3000,
+    bust: Bust | None = None,
 ) -> np.ndarray:
-    """The strands drawn as thin lines over a picture of the SPEC frame.
+    """The strands drawn as thin lines over a picture of the SPEC frame, as the camera sees
+    them: only their SPEC §4-visible runs (hair behind the head or under the shoulders
+    is not drawn over the face or the body).
 
     background_bgr : (N, N, 3) uint8, the 256-px frame at N/256 × resolution
     returns : (N, N, 3) uint8 BGR
     """
-    from hairnet.camera import project
-
+    bust = bust or Bust()
     n_px = background_bgr.shape[0]
     scale = n_px / IMAGE_SIZE
     out = background_bgr.copy()
     step = max(1, len(strands) // max_strands)
-    px, depth = project(np.asarray(strands[::step], np.float64), view)
+    drawn = np.ascontiguousarray(strands[::step], np.float32)
+    m, p = drawn.shape[:2]
+    cam = camera_matrix(view)
+    px = np.empty((m, p, 2))
+    depth = np.empty((m, p))
+    k.project_points(drawn, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+    scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    k.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
+    seen, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    k.visible_points(drawn, px, depth, zbuf, cam, ell, 0.05, 0.05, seen, top)
     pts = np.round((px * scale - 0.5) * 16).astype(np.int32)
     colours = cv2.applyColorMap(
-        np.linspace(0, 255, len(pts)).astype(np.uint8)[:, None], cv2.COLORMAP_TURBO
+        np.linspace(0, 255, m).astype(np.uint8)[:, None], cv2.COLORMAP_TURBO
     )[:, 0]
-    for i in range(len(pts)):
-        if (depth[i] > 0).all():
-            c = tuple(int(x) for x in colours[i])
-            cv2.polylines(out, [pts[i]], False, c, 1, cv2.LINE_AA, shift=4)
+    for i in range(m):
+        # runs of consecutive visible points: starts where seen turns on, ends where off
+        edges = np.flatnonzero(np.diff(np.r_[0, seen[i].astype(np.int8), 0]))
+        c = tuple(int(x) for x in colours[i])
+        for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+            if hi - lo >= 2:
+                cv2.polylines(out, [pts[i, lo:hi]], False, c, 1, cv2.LINE_AA, shift=4)
     return out
 
 

@@ -220,3 +220,23 @@ def test_interpolate_images_take_fit(client, orientation_png, orientation_png_b)
     r = client.post("/interpolate", files=files, data={**data, "fit": "false"})
     assert r.status_code == 200, r.text
     assert "fit" not in r.json()["timings"]
+
+
+def test_overlay_draws_only_what_the_camera_sees():
+    """Hair hanging straight down behind the head must not be drawn over the face."""
+    from hairnet.camera import project
+
+    scalp = grid_scalp(bust=BUST)
+    roots = scalp.roots.reshape(-1, 3)[scalp.mask.reshape(-1)]
+    roots = roots[roots[:, 2] < -0.03]  # the back of the head
+    drop = np.linspace(0.0, 0.4, 100)[None, :, None] * np.array([0.0, -1.0, 0.0])
+    strands = BUST.push_out(roots[:, None] + drop, 0.002).astype(np.float32)
+    face = BUST.ellipsoids[1, :3]  # the face ellipsoid's centre
+    col, row = project(face[None].astype(np.float64), VIEW)[0][0]
+    box = (slice(int(row) - 4, int(row) + 5), slice(int(col) - 4, int(col) + 5))
+    px, _ = project(strands.reshape(-1, 3).astype(np.float64), VIEW)
+    inside = (np.abs(px[:, 0] - col) < 4) & (np.abs(px[:, 1] - row) < 4)
+    assert inside.any()  # some strand passes behind the face: the case is real
+    drawn = fit.draw_over(np.zeros((256, 256, 3), np.uint8), strands, VIEW, bust=BUST)
+    assert drawn.any(axis=-1).sum() > 300  # what shows beside the head and neck is drawn
+    assert not drawn[box].any()
