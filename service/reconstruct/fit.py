@@ -77,6 +77,10 @@ class FitParams:
     max_extra_steps: int = 200
     max_deviation_deg: float = 25.0
     smooth_sigma: float = 1.5  # points, as refinement smooths (raw steps are noisy)
+    pull_sigma: float = 2.0  # points; < 0: no pull inside the region
+    pull_margin: float = 1.5  # pixels
+    pull_slack: int = 2  # pixels
+    pull_bust_margin: float = 0.005
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False
     blend_sigma: float = 1.0
@@ -167,6 +171,46 @@ def hair_field(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cos_phi, np.ascontiguousarray(image[1]), image[2] == orientation.LABEL_HAIR
 
 
+@dataclass
+class Seen:
+    """Strands as the camera sees them (step 2).
+
+    px : (m, p, 2) float64 pixels; depth : (m, p) float64 camera depth, metres
+    zbuf : (S, S) float64 nearest hair depth (inf where none)
+    visible : (m, p) bool SPEC §4 visibility (`tolerance`); top : (m, p) bool top layer
+    """
+
+    px: np.ndarray
+    depth: np.ndarray
+    zbuf: np.ndarray
+    visible: np.ndarray
+    top: np.ndarray
+
+
+def seen_in(
+    strands: np.ndarray,
+    cam: np.ndarray,
+    bust: Bust,
+    tolerance: float,
+    top_layer: float,
+    hair_hides: bool = True,
+) -> Seen:
+    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`;
+    hair_hides False: only the bust hides (zbuf stays inf)."""
+    m, p = strands.shape[:2]
+    px = np.empty((m, p, 2))
+    depth = np.empty((m, p))
+    k.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+    if hair_hides:
+        scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+        k.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
+    visible, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    k.visible_points(strands, px, depth, zbuf, cam, ell, tolerance, top_layer, visible, top)
+    return Seen(px, depth, zbuf, visible, top)
+
+
 def trace(
     guides: np.ndarray, image: np.ndarray, view: View, bust: Bust, params: FitParams
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -180,34 +224,84 @@ def trace(
     dev = math.radians(params.max_deviation_deg)
     cos_phi, sin_phi, hair = hair_field(image)
     cam = camera_matrix(view)
-    half = IMAGE_SIZE / 2
-    px = np.empty((m, p, 2))
-    depth = np.empty((m, p))
-    k.project_points(guides, cam, FOCAL_PX, half, px, depth)
-    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
-    dcol = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-    drow = np.zeros_like(dcol)
-    k.rasterise(px, depth, 1.0, zbuf, dcol, drow)
-    visible = np.empty((m, p), np.bool_)
-    top = np.empty((m, p), np.bool_)
-    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    k.visible_points(
-        guides, px, depth, zbuf, cam, ell, params.tolerance, params.top_layer, visible, top
-    )
+    v = seen_in(guides, cam, bust, params.tolerance, params.top_layer)
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
     if params.extend_over_strands:
         covered = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.bool_)
     else:  # what the predicted strands cover, gaps between neighbours closed
-        seen = np.isfinite(zbuf).astype(np.uint8)
-        covered = cv2.morphologyEx(seen, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
+        drawn = np.isfinite(v.zbuf).astype(np.uint8)
+        covered = cv2.morphologyEx(drawn, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
     k.trace_strands(
-        guides, px, depth, visible, top, cos_phi, sin_phi, hair, cam,
-        FOCAL_PX, half, params.fade, params.extend_fraction, params.extend_max,
+        guides, v.px, v.depth, v.visible, v.top, cos_phi, sin_phi, hair, cam,
+        FOCAL_PX, IMAGE_SIZE / 2, params.fade, params.extend_fraction, params.extend_max,
         params.min_length, params.max_extra_steps, math.cos(dev), math.sin(dev), covered,
         fitted, traced,
     )  # fmt: skip
     return fitted, traced
+
+
+def nearest_hair(hair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every pixel the centre of the nearest hair pixel: col, row (S, S) float64
+    (a hair pixel's own centre on the hair); all NaN when there is no hair."""
+    if not hair.any():
+        nan = np.full(hair.shape, np.nan)
+        return nan, nan.copy()
+    _, labels = cv2.distanceTransformWithLabels(
+        (~hair).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    rows, cols = np.nonzero(hair)  # labels number the zero (hair) pixels in raster order
+    return cols[labels - 1] + 0.5, rows[labels - 1] + 0.5
+
+
+def pull_inside(
+    strands: np.ndarray, hair: np.ndarray, view: View, bust: Bust, params: FitParams
+) -> np.ndarray:
+    """Step 5: every point but the root that is drawn outside the hair region (and not
+    hidden by the bust; hair over it does not matter: the outline is all layers') is
+    moved, at its own depth, `pull_margin` px past the nearest hair pixel (forward along its
+    ray where that would put it inside the bust); its neighbours along the strand follow
+    by the move smoothed (σ = `pull_sigma` points), so the outline bends the strand.
+
+    strands : (m, p, 3) float32 metres; hair : (S, S) bool
+    returns : (m, p, 3) float32
+    """
+    cam = camera_matrix(view)
+    half = IMAGE_SIZE / 2
+    # every layer counts: hair drawn outside the region is wrong whatever lies over it
+    v = seen_in(strands, cam, bust, params.tolerance, params.tolerance, hair_hides=False)
+    px, d = v.px, v.depth
+    col = np.clip(px[..., 0].astype(np.int64), 0, IMAGE_SIZE - 1)
+    row = np.clip(px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
+    # more than `pull_slack` px out: the outline of a render is not exact to the pixel
+    slack = 2 * int(params.pull_slack) + 1
+    near = cv2.dilate(hair.astype(np.uint8), np.ones((slack, slack), np.uint8)) > 0
+    out_side = v.visible & ~near[row, col]
+    out_side[:, 0] = False
+    if not out_side.any():
+        return strands
+    near_c, near_r = nearest_hair(hair)
+    # onto the nearest hair pixel, and `pull_margin` px on into the region, so that the
+    # smoothing of the move below and the strand's width still leave it inside
+    gc, gr = near_c[row, col] - px[..., 0], near_r[row, col] - px[..., 1]
+    reach = np.hypot(gc, gr)
+    on = 1.0 + params.pull_margin / np.maximum(reach, 1e-9)
+    target_c = np.where(out_side, px[..., 0] + on * gc, px[..., 0])
+    target_r = np.where(out_side, px[..., 1] + on * gr, px[..., 1])
+    # the same camera-depth point at the target pixel (fit_kernels._back_project)
+    xc = (target_c - half) * d / FOCAL_PX - cam[0, 3]
+    yc = -(target_r - half) * d / FOCAL_PX - cam[1, 3]
+    zc = -d - cam[2, 3]
+    pulled = np.ascontiguousarray(np.stack([xc, yc, zc], -1) @ cam[:3, :3], np.float32)
+    # a point pulled over the head at its depth would be inside it (and push-out would
+    # throw it back out): it comes forward along its ray to lie on the bust instead
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    k.before_bust(pulled, out_side, cam, ell, params.pull_bust_margin)
+    shift = np.where(out_side[..., None], pulled - strands, 0.0).astype(np.float32)
+    # the pulled points land where pulled; their neighbours follow part of the way
+    shift = np.where(out_side[..., None], shift, smooth(shift, params.pull_sigma))
+    shift[:, 0] = 0.0
+    return strands + shift
 
 
 def change(
@@ -228,6 +322,10 @@ def change(
         return none
     base = smooth(predicted, params.smooth_sigma)  # the shape refinement will keep
     fitted, traced = trace(base, image, view, bust, params)
+    if params.pull_sigma >= 0:  # every guide, traced or not (a hidden layer shows too)
+        fitted = np.where(traced[:, None, None], fitted, base)
+        fitted = pull_inside(fitted, image[2] == orientation.LABEL_HAIR, view, bust, params)
+        traced |= (fitted != base).any(axis=(1, 2))
     if not traced.any():
         return none
     delta = np.where(traced[:, None, None], fitted - base, np.float32(0))
@@ -344,24 +442,15 @@ def draw_over(
     out = background_bgr.copy()
     step = max(1, len(strands) // max_strands)
     drawn = np.ascontiguousarray(strands[::step], np.float32)
-    m, p = drawn.shape[:2]
-    cam = camera_matrix(view)
-    px = np.empty((m, p, 2))
-    depth = np.empty((m, p))
-    k.project_points(drawn, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
-    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
-    scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-    k.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
-    seen, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
-    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    k.visible_points(drawn, px, depth, zbuf, cam, ell, 0.05, 0.05, seen, top)
-    pts = np.round((px * scale - 0.5) * 16).astype(np.int32)
+    m = len(drawn)
+    v = seen_in(drawn, camera_matrix(view), bust, FitParams.tolerance, FitParams.tolerance)
+    pts = np.round((v.px * scale - 0.5) * 16).astype(np.int32)
     colours = cv2.applyColorMap(
         np.linspace(0, 255, m).astype(np.uint8)[:, None], cv2.COLORMAP_TURBO
     )[:, 0]
     for i in range(m):
         # runs of consecutive visible points: starts where seen turns on, ends where off
-        edges = np.flatnonzero(np.diff(np.r_[0, seen[i].astype(np.int8), 0]))
+        edges = np.flatnonzero(np.diff(np.r_[0, v.visible[i].astype(np.int8), 0]))
         c = tuple(int(x) for x in colours[i])
         for lo, hi in zip(edges[::2], edges[1::2], strict=True):
             if hi - lo >= 2:

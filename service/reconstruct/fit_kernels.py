@@ -100,6 +100,29 @@ def visible_points(points, px, depth, zbuf, cam, ell, tol, top_tol, out, top):
             top[i, j] = out[i, j] and d <= zbuf[row, col] + top_tol
 
 
+@njit(cache=True, fastmath=True, nogil=True)
+def before_bust(points, moved, cam, ell, margin):
+    """Every moved point the bust hides (inside it or behind it) brought along its own ray
+    to `margin` metres in front of the bust's first surface: it keeps its pixel.
+
+    points : (m, p, 3) float32 metres, updated; moved : (m, p) bool
+    """
+    o, q, cq, inv = bust_spaces(cam, ell)
+    m, p = moved.shape
+    for i in range(m):
+        for j in range(p):
+            if not moved[i, j]:
+                continue
+            vx, vy, vz = points[i, j, 0] - o[0], points[i, j, 1] - o[1], points[i, j, 2] - o[2]
+            first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
+            if first < 1.0:
+                length = math.sqrt(vx * vx + vy * vy + vz * vz)
+                f = max(first - margin / max(length, 1e-9), 0.0)
+                points[i, j, 0] = o[0] + f * vx
+                points[i, j, 1] = o[1] + f * vy
+                points[i, j, 2] = o[2] + f * vz
+
+
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
 def _field(cos_phi, sin_phi, c, r, rc, rr):
     """Unit 2D direction (dcol, drow) of the field at pixel (c, r), turned to agree with

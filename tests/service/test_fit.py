@@ -114,8 +114,9 @@ def test_empty_hair_region_leaves_strands_unchanged(hair):
 
 def test_unseen_strands_keep_their_shape_exactly(hair):
     strands, cells = hair
-    image = _input(strands)
-    out = fit.fit_strands(strands, 32, 32, cells, image, View(ry=180.0, tz=-0.25), BUST)
+    back = View(ry=180.0, tz=-0.25)
+    image = _input(strands, back)
+    out = fit.fit_strands(strands, 32, 32, cells, image, back, BUST)
     # seen from behind, the front of the scalp is hidden: its strands stay bitwise
     same = (out == strands).all(axis=(1, 2))
     assert same[strands[:, 0, 2] > 0.07].mean() > 0.9
@@ -240,3 +241,27 @@ def test_overlay_draws_only_what_the_camera_sees():
     drawn = fit.draw_over(np.zeros((256, 256, 3), np.uint8), strands, VIEW, bust=BUST)
     assert drawn.any(axis=-1).sum() > 300  # what shows beside the head and neck is drawn
     assert not drawn[box].any()
+
+
+def test_hair_drawn_outside_a_tighter_region_is_pulled_in(hair):
+    """Volume the picture does not show: the region's outline shrunk by 6 px where it lies
+    over the background (no root is there); the answer's hair drawn there (more than the
+    fitting's 2 px of slack out) must mostly go."""
+    import cv2
+
+    strands, cells = hair
+    image = _input(strands)
+    region = (image[2] == 1.0).astype(np.uint8)
+    tight = cv2.erode(region, np.ones((13, 13), np.uint8)) > 0
+    gone = (region > 0) & ~tight & ~np.isfinite(body_depth(VIEW, BUST))
+    shrunk = image.copy()
+    shrunk[:, gone] = 0.0  # background: nothing seen there
+    drawn = [
+        fit.render_hair(_final(strands, cells, shrunk, fitted), VIEW, BUST)[0]
+        for fitted in (False, True)
+    ]
+    kept = (shrunk[2] == 1.0).astype(np.uint8)
+    far = gone & (cv2.dilate(kept, np.ones((5, 5), np.uint8)) == 0)
+    before, after = int((drawn[0] & far).sum()), int((drawn[1] & far).sum())
+    assert before > 500  # the unfitted answer fills the band
+    assert after < 0.3 * before, (before, after)
