@@ -2,23 +2,31 @@
 
     blender -b --factory-startup --python-exit-code 1 --python tools/blender/check.py -- \
         [--url URL --photo FILE | --answer ANSWER.glb] --strands N \
-        [--glb FILE.glb] [--usd FILE.usdc] [--site SITE_PACKAGES] [--screenshot PNG] \
-        --out DIR
+        [--glb FILE.glb] [--usd FILE.usdc] [--site SITE_PACKAGES] [--abc-site FOLDER] \
+        [--screenshot PNG] --out DIR
+    python tools/blender/check.py -- …     # the same with the bpy module (PyPI's `bpy`)
 
 1. The add-on (registered from tools/blender) makes hair: from a live service (`--url`,
    `--photo`: the panel's button, `hairnet.reconstruct`) or from a saved answer
    (`--answer`). Checked: a Curves object with N curves of 100 points, groom_root_uv in
    [0, 1], groom_width tapering from 0.1 mm to 0.02 mm, guides 1 … 1024, groom_id 0 … N−1,
    points in the bust's head region.
-2. Alembic: exported and read back (curve count, groom_* present) where this Blender has
-   Alembic; otherwise reported as NOT CHECKED, never as passed.
+2. Alembic (the panel's *Export Alembic*, `hairnet.export_alembic`): with PyAlembic
+   (`alembic3d`, importable or in `--abc-site`), the groom writer's file read back with it:
+   N curves of 100 points at the Curves' own coordinates, groom_width (vertex) 0.02–0.1
+   mm, groom_root_uv (uniform) in (0, 1), the guides, groom_id 0 … N−1, version 1.4; the
+   hair moved by 1 m lands 1 m over in the file; where this Blender has Alembic, its
+   importer reads N curves back. Blender's own exporter (where it has one): N curves read
+   back by Blender; where it has none, the operator must say so. With neither, Alembic
+   is SKIPPED, loudly, and the exit status is 77 (never a pass).
 3. The service's GLB through Blender's own glTF importer: vertices n·p, edges n·(p − 1),
    n connected strands. The service's USD: Blender's importer where built with USD, else
    the add-on's pxr reader (`--site`: where usd-core is installed) → Curves, n curves.
 4. `--screenshot`: a Workbench render (Blender's own renderer; works headless here through
    surfaceless EGL) of the hair on the bust.
 
-Writes DIR/results.json; exits 1 (with --python-exit-code 1) on any failed check.
+Writes DIR/results.json; exits 1 (with --python-exit-code 1) on any failed check, 77 when
+nothing failed but a part was skipped (Alembic), 0 otherwise.
 """
 
 import argparse
@@ -45,12 +53,19 @@ def parse() -> argparse.Namespace:
     ap.add_argument("--usd")
     ap.add_argument("--usd-strands", type=int, help="strands in --usd (default --strands)")
     ap.add_argument("--site")
+    ap.add_argument("--abc-site", help="folder with alembic3d (pip install --target)")
     ap.add_argument("--screenshot")
     ap.add_argument("--out", required=True)
     return ap.parse_args(argv)
 
 
-RESULTS: dict = {"blender": bpy.app.version_string, "checks": {}, "not_checked": {}}
+RESULTS: dict = {
+    "blender": bpy.app.version_string,
+    "checks": {},
+    "not_checked": {},
+    "skipped": {},
+}
+SKIP_STATUS = 77
 
 
 def check(name: str, ok: bool, detail) -> None:
@@ -61,6 +76,12 @@ def check(name: str, ok: bool, detail) -> None:
 def not_checked(name: str, why: str) -> None:
     RESULTS["not_checked"][name] = why
     print(f"[blender-check] NOT CHECKED {name}: {why}", flush=True)
+
+
+def skipped(name: str, why: str) -> None:
+    RESULTS["skipped"][name] = why
+    bar = "!" * 78
+    print(f"[blender-check] {bar}\n[blender-check] SKIPPED {name}: {why}\n[blender-check] {bar}")
 
 
 def clear_scene() -> None:
@@ -158,30 +179,181 @@ def make_hair(args):
     return obj
 
 
-def alembic(obj, args):
-    """Step 2."""
-    from hairnet_blender import _alembic_available
-
-    if not _alembic_available():
-        not_checked(
-            "alembic",
-            "this Blender is built without Alembic (bpy.app.build_options.alembic is False)",
-        )
-        return
-    path = os.path.join(args.out, "hair.abc")
-    bpy.context.scene.hairnet.alembic_path = path
+def _export(obj, writer: str):
+    """The panel's Export Alembic on the hair alone: (result, error message or None)."""
     for o in bpy.context.selected_objects:
         o.select_set(False)
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
-    check("alembic_export", bpy.ops.hairnet.export_alembic() == {"FINISHED"}, path)
+    try:
+        return bpy.ops.hairnet.export_alembic(writer=writer), None
+    except RuntimeError as err:  # the operator's ERROR report
+        return {"CANCELLED"}, str(err)
+
+
+def _blender_import(path: str) -> int:
+    """Curves that Blender's own Alembic importer reads from `path` (objects removed)."""
     before = set(bpy.data.objects)
     bpy.ops.wm.alembic_import(filepath=path)
-    new = [o for o in bpy.data.objects if o not in before and o.type in ("CURVES", "CURVE")]
-    count = sum(len(o.data.curves) if o.type == "CURVES" else len(o.data.splines) for o in new)
-    check("alembic_count", count == args.strands, f"{count} curves read back")
-    names = {a.name for o in new if o.type == "CURVES" for a in o.data.attributes}
-    check("alembic_groom_attributes", {"groom_root_uv", "groom_width"} <= names, sorted(names))
+    new = [o for o in bpy.data.objects if o not in before]
+    count = sum(
+        len(o.data.curves) if o.type == "CURVES" else len(o.data.splines)
+        for o in new
+        if o.type in ("CURVES", "CURVE")
+    )
+    for o in new:
+        bpy.data.objects.remove(o)
+    return count
+
+
+def alembic(obj, args):
+    """Step 2."""
+    import array
+
+    from hairnet_blender import _alembic_available, abc
+
+    n = args.strands
+    s = bpy.context.scene.hairnet
+    s.alembic_library = args.abc_site or ""
+    lib = abc.library(s.alembic_library)
+    native = _alembic_available()
+    RESULTS["alembic"] = {"library": lib and abc.library_name(lib), "blender_alembic": native}
+    if lib is None and not native:
+        result, err = _export(obj, "AUTO")
+        check(
+            "alembic_absent_reported",
+            result == {"CANCELLED"} and "built without Alembic" in (err or ""),
+            err,
+        )
+        skipped(
+            "alembic",
+            "NO ALEMBIC HERE: this Blender is built without Alembic and no Alembic library "
+            "(alembic3d) is importable (--abc-site): no .abc written or read back",
+        )
+        return
+    if lib is None:
+        not_checked("alembic_groom", "no Alembic library (alembic3d): no groom_* attributes")
+    else:
+        path = os.path.join(args.out, "hair.abc")
+        s.alembic_path = path
+        t0 = time.perf_counter()
+        result, err = _export(obj, "GROOM")
+        RESULTS["alembic_export_s"] = round(time.perf_counter() - t0, 2)
+        check("alembic_export", result == {"FINISHED"}, f"{path}: {err or result}")
+        if result != {"FINISHED"}:
+            return
+        back = abc.read_back(path, lib)
+        check("alembic_count", back.curves == n, f"{back.curves} curves read back (asked {n})")
+        check("alembic_points", back.points == 100 * n, f"{back.points} points")
+        own = array.array("f", [0.0]) * (3 * len(obj.data.points))
+        obj.data.position_data.foreach_get("vector", own)
+        same = len(back.positions) == len(own)
+        off = max((abs(a - b) for a, b in zip(back.positions, own, strict=False)), default=0.0)
+        check(
+            "alembic_positions",
+            same and off < 1e-6,
+            f"{len(back.positions) // 3} points, largest difference to the Curves' "
+            f"coordinates {off:.3g} m",
+        )
+        need = {"groom_root_uv", "groom_width", "groom_guide", "groom_id"}
+        need |= {"groom_version_major", "groom_version_minor"}
+        p = back.params
+        check(
+            "alembic_groom_attributes",
+            need <= set(p),
+            {k: f"{v[0]}, {len(v[1] or [])}" for k, v in sorted(p.items())},
+        )
+        if need <= set(p):
+            scope, uv = p["groom_root_uv"]
+            flat = [c for v in uv for c in v]
+            check(
+                "alembic_root_uv",
+                scope == "uni" and len(uv) == n and 0 < min(flat) and max(flat) < 1,
+                [scope, len(uv), round(min(flat), 4), round(max(flat), 4)],
+            )
+            scope, width = p["groom_width"]
+            check(
+                "alembic_width",
+                scope == "vtx"
+                and len(width) == 100 * n
+                and abs(min(width) - 2e-5) < 1e-9
+                and abs(max(width) - 1e-4) < 1e-9
+                and all(width[i] > width[i + 99] for i in range(0, len(width), 100)),
+                [scope, len(width), min(width), max(width)],
+            )
+            guides = array.array("i", [0]) * n
+            obj.data.attributes["groom_guide"].data.foreach_get("value", guides)
+            scope, guide = p["groom_guide"]
+            check(
+                "alembic_guides",
+                scope == "uni" and list(guide) == list(guides),
+                f"{scope}, {sum(guide)} guides of {len(guide)}",
+            )
+            scope, ids = p["groom_id"]
+            check(
+                "alembic_ids",
+                scope == "uni" and list(ids) == list(range(n)),
+                f"{scope}, 0 … {max(ids)}",
+            )
+            version = (p["groom_version_major"][1], p["groom_version_minor"][1])
+            check("alembic_version", version == ([1], [4]), version)
+        # the artist moves the hair 1 m along Blender's x: the file's points move with it
+        moved = os.path.join(args.out, "hair-moved.abc")
+        s.alembic_path = moved
+        obj.location.x += 1.0
+        bpy.context.view_layer.update()
+        try:
+            result, err = _export(obj, "GROOM")
+        finally:
+            obj.location.x -= 1.0
+            bpy.context.view_layer.update()
+        if result == {"FINISHED"}:
+            shift = abc.read_back(moved, lib).positions
+            same = len(shift) == len(back.positions)
+            dx = [a - b for a, b in zip(shift[0::3], back.positions[0::3], strict=False)] or [0.0]
+            rest = max(
+                (
+                    abs(a - b)
+                    for i, (a, b) in enumerate(zip(shift, back.positions, strict=False))
+                    if i % 3
+                ),
+                default=0.0,
+            )
+            check(
+                "alembic_moved",
+                same and abs(min(dx) - 1) < 1e-5 and abs(max(dx) - 1) < 1e-5 and rest < 1e-5,
+                f"x moved {min(dx):.6f} … {max(dx):.6f} m, y and z {rest:.2g} m",
+            )
+        else:
+            check("alembic_moved", False, err)
+        s.alembic_path = path
+        if native:
+            count = _blender_import(path)
+            check("alembic_blender_import", count == n, f"{count} curves (Blender's importer)")
+        else:
+            not_checked("alembic_blender_import", "this Blender has no Alembic importer")
+    if native:
+        path = os.path.join(args.out, "hair-blender.abc")
+        s.alembic_path = path
+        result, err = _export(obj, "BLENDER")
+        check("alembic_blender_export", result == {"FINISHED"}, f"{path}: {err or result}")
+        if result == {"FINISHED"}:
+            count = _blender_import(path)
+            check("alembic_blender_export_count", count == n, f"{count} curves read back")
+            if lib is not None:  # what Blender's exporter leaves out, for the docs
+                names = sorted(abc.read_back(path, lib).params)
+                RESULTS["alembic"]["blender_exporter_params"] = names
+                print(
+                    f"[blender-check] INFO Blender's exporter wrote geometry parameters: "
+                    f"{names or 'none'}"
+                )
+    else:
+        result, err = _export(obj, "BLENDER")
+        check(
+            "alembic_absent_reported",
+            result == {"CANCELLED"} and "built without Alembic" in (err or ""),
+            err,
+        )
 
 
 def glb_import(path: str) -> None:
@@ -280,10 +452,13 @@ def main() -> None:
     failed = [k for k, v in RESULTS["checks"].items() if not v["ok"]]
     print(
         f"[blender-check] {len(RESULTS['checks']) - len(failed)} passed, {len(failed)} failed, "
-        f"{len(RESULTS['not_checked'])} not checked (Blender {bpy.app.version_string})"
+        f"{len(RESULTS['skipped'])} skipped, {len(RESULTS['not_checked'])} not checked "
+        f"(Blender {bpy.app.version_string})"
     )
     if failed:
         raise SystemExit(f"failed: {failed}")
+    if RESULTS["skipped"]:
+        raise SystemExit(SKIP_STATUS)
 
 
 main()

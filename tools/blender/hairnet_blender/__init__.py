@@ -3,7 +3,10 @@ HairNet service; Alembic export for Unreal Engine's groom importer.
 
 Install: Edit → Preferences → Add-ons → Install… → hairnet_blender.zip (made by
 `make blender-addon`), enable "HairNet". The panel is in the 3D view's sidebar (N), tab
-HairNet. Standard library only: runs on Blender 3.4 (Debian's package) and later.
+HairNet. Standard library only: runs on Blender 3.4 (Debian's package) and later. The
+Alembic export with the groom attributes needs PyAlembic (the `alembic3d` wheel) for
+Blender's Python; without it, Blender's own Alembic exporter (where this Blender has one)
+writes the curves and widths only (abc.py says why).
 """
 
 import os
@@ -48,6 +51,12 @@ class HairNetSettings(bpy.types.PropertyGroup):
     )
     alembic_path: bpy.props.StringProperty(
         name="Alembic", subtype="FILE_PATH", default="//hair.abc"
+    )
+    alembic_library: bpy.props.StringProperty(
+        name="Alembic library",
+        subtype="DIR_PATH",
+        description="A folder with the alembic3d wheel installed (pip install --target FOLDER "
+        "alembic3d), when this Blender's own Python does not have it",
     )
 
 
@@ -94,11 +103,32 @@ class HAIRNET_OT_reconstruct(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _alembic_writer(settings) -> tuple[str, tuple | None]:
+    """("GROOM", library) where PyAlembic is importable, else ("BLENDER", None) where this
+    Blender has Alembic, else ("NONE", None)."""
+    from . import abc
+
+    lib = abc.library(bpy.path.abspath(settings.alembic_library))
+    if lib is not None:
+        return "GROOM", lib
+    return ("BLENDER" if _alembic_available() else "NONE"), None
+
+
 class HAIRNET_OT_export_alembic(bpy.types.Operator):
     """Export the active hair as Alembic for Unreal Engine's groom importer"""
 
     bl_idname = "hairnet.export_alembic"
     bl_label = "Export Alembic"
+
+    writer: bpy.props.EnumProperty(
+        name="Writer",
+        items=[
+            ("AUTO", "Automatic", "The groom writer where PyAlembic is importable, else Blender's"),
+            ("GROOM", "Groom writer", "PyAlembic (alembic3d): curves, widths, groom_* attributes"),
+            ("BLENDER", "Blender's exporter", "Curves and widths only, no groom_* attributes"),
+        ],
+        default="AUTO",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -106,19 +136,72 @@ class HAIRNET_OT_export_alembic(bpy.types.Operator):
         return obj is not None and obj.type == "CURVES"
 
     def execute(self, context):
-        if not _alembic_available():
+        from . import abc
+
+        s = context.scene.hairnet
+        obj = context.active_object
+        path = bpy.path.abspath(s.alembic_path)
+        lib = None
+        if self.writer != "BLENDER":
+            lib = abc.library(bpy.path.abspath(s.alembic_library))
+        if self.writer == "GROOM" and lib is None:
+            self.report({"ERROR"}, f"no Alembic library (alembic3d) importable: {abc.INSTALL_HINT}")
+            return {"CANCELLED"}
+        if lib is None and not _alembic_available():
+            hint = abc.INSTALL_HINT
             self.report(
                 {"ERROR"},
-                "this Blender is built without Alembic (Debian's package is): use a "
-                "blender.org build, or the service's USD answer",
+                "this Blender is built without Alembic (Debian's package is), so it has no "
+                "Alembic exporter of its own"
+                + ("" if self.writer == "BLENDER" else f"; for the groom writer, {hint}"),
             )
             return {"CANCELLED"}
-        path = bpy.path.abspath(context.scene.hairnet.alembic_path)
-        # Curves objects export from Blender 4.2 on; the local frame is y up, metres
-        bpy.ops.wm.alembic_export(
-            filepath=path, selected=True, start=1, end=1, export_custom_properties=True
+        folder = os.path.dirname(path)
+        if folder:
+            os.makedirs(folder, exist_ok=True)
+        if lib is not None:
+            try:
+                groom, skipped = abc.from_object(obj, context.evaluated_depsgraph_get())
+                tool = "HairNet for Blender {}.{}.{} ({}, Blender {})".format(
+                    *bl_info["version"], abc.library_name(lib), bpy.app.version_string
+                )
+                abc.write(path, groom, lib, obj.name, tool)
+            except (ValueError, RuntimeError, OSError) as err:
+                self.report({"ERROR"}, f"Alembic not written: {err}")
+                return {"CANCELLED"}
+            if skipped:
+                self.report({"WARNING"}, "left out (domain/type/size): " + ", ".join(skipped))
+            self.report(
+                {"INFO"},
+                f"Alembic for Unreal: {groom.count} curves with "
+                f"{', '.join(groom.attribute_names())}: {path}",
+            )
+            return {"FINISHED"}
+        # Blender's exporter: the hair alone (Unreal takes a file with a mesh for a
+        # geometry cache), at the current frame; world coordinates turned y up, metres
+        layer = context.view_layer
+        selected = list(context.selected_objects)
+        for other in selected:
+            other.select_set(False)
+        obj.select_set(True)
+        try:
+            frame = context.scene.frame_current
+            result = bpy.ops.wm.alembic_export(
+                filepath=path, selected=True, start=frame, end=frame, export_custom_properties=True
+            )
+        finally:
+            obj.select_set(False)
+            for other in selected:
+                other.select_set(True)
+            layer.objects.active = obj
+        if result != {"FINISHED"}:
+            self.report({"ERROR"}, f"Blender's Alembic exporter: {result}")
+            return {"CANCELLED"}
+        self.report(
+            {"WARNING"},
+            f"Alembic written by Blender's exporter, curves and widths only: no groom_* "
+            f"attributes (for them, {abc.INSTALL_HINT}): {path}",
         )
-        self.report({"INFO"}, f"Alembic written: {path}")
         return {"FINISHED"}
 
 
@@ -141,11 +224,20 @@ class HAIRNET_PT_panel(bpy.types.Panel):
         col.operator(HAIRNET_OT_reconstruct.bl_idname, icon="CURVES")
         col.separator()
         col.prop(s, "alembic_path")
+        writer, _ = _alembic_writer(s)
         row = col.row()
-        row.enabled = _alembic_available()
+        row.enabled = writer != "NONE"
         row.operator(HAIRNET_OT_export_alembic.bl_idname, icon="EXPORT")
-        if not _alembic_available():
-            col.label(text="This Blender has no Alembic", icon="INFO")
+        if writer == "GROOM":
+            col.label(text="Groom attributes included (alembic3d)", icon="CHECKMARK")
+        else:
+            col.label(
+                text="Blender's exporter: no groom_* attributes"
+                if writer == "BLENDER"
+                else "No Alembic in this Blender",
+                icon="INFO",
+            )
+            col.prop(s, "alembic_library")
 
 
 CLASSES = (HairNetSettings, HAIRNET_OT_reconstruct, HAIRNET_OT_export_alembic, HAIRNET_PT_panel)
