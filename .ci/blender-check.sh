@@ -89,15 +89,18 @@ SHOT=()
 [ -n "${HAIRNET_SCREENSHOT:-}" ] && SHOT=(--screenshot "$ROOT/docs/blender-hair.png")
 
 CHECK=(--url "http://127.0.0.1:$PORT" --photo "$OUT/portrait.jpg" --strands "$STRANDS"
-    --glb "$OUT/answer.glb" --usd "$OUT/answer.usd" --usd-strands 1000)
+    --usd "$OUT/answer.usd" --usd-strands 1000)
 show() { grep -E '^\[blender-check\]|^Blender [0-9]|Error' || true; }
 rm -rf "$OUT/debian" "$OUT/bpy"   # no stale results.json
 t0=$(date +%s)
 blender -b --factory-startup --python-exit-code 1 --python tools/blender/check.py -- \
-    "${CHECK[@]}" --site "$SITE" "${ABC[@]}" "${SHOT[@]}" --out "$OUT/debian" 2>&1 | show || true
+    "${CHECK[@]}" --glb "$OUT/answer.glb" --site "$SITE" "${ABC[@]}" "${SHOT[@]}" \
+    --out "$OUT/debian" 2>&1 | show || true
 RESULTS=("$OUT/debian/results.json")
 log "Debian's blender: $(($(date +%s) - t0)) s"
 if [ "$ALEMBIC" = ok ]; then
+    # no --glb: the glTF importer of Blender 4.2 … 5.0 fails on a LINES primitive with
+    # custom attributes of mixed widths for many Python hash seeds (docs/GROOM.md)
     t0=$(date +%s)
     "$BPY_VENV/bin/python" tools/blender/check.py -- "${CHECK[@]}" --out "$OUT/bpy" 2>&1 | show || true
     RESULTS+=("$OUT/bpy/results.json")
