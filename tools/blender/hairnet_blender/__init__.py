@@ -103,12 +103,18 @@ class HAIRNET_OT_reconstruct(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _library(settings) -> tuple | None:
+    """PyAlembic, from Blender's Python or the panel's Alembic library folder."""
+    from . import abc
+
+    folder = settings.alembic_library
+    return abc.library(bpy.path.abspath(folder) if folder else "")
+
+
 def _alembic_writer(settings) -> tuple[str, tuple | None]:
     """("GROOM", library) where PyAlembic is importable, else ("BLENDER", None) where this
     Blender has Alembic, else ("NONE", None)."""
-    from . import abc
-
-    lib = abc.library(bpy.path.abspath(settings.alembic_library))
+    lib = _library(settings)
     if lib is not None:
         return "GROOM", lib
     return ("BLENDER" if _alembic_available() else "NONE"), None
@@ -143,7 +149,7 @@ class HAIRNET_OT_export_alembic(bpy.types.Operator):
         path = bpy.path.abspath(s.alembic_path)
         lib = None
         if self.writer != "BLENDER":
-            lib = abc.library(bpy.path.abspath(s.alembic_library))
+            lib = _library(s)
         if self.writer == "GROOM" and lib is None:
             self.report({"ERROR"}, f"no Alembic library (alembic3d) importable: {abc.INSTALL_HINT}")
             return {"CANCELLED"}
