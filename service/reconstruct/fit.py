@@ -37,9 +37,12 @@ the view it was seen from:
    changes, the weights summed to at least 1 so that the change fades out away from
    the seen hair; a strand with no traced guide near keeps the network's shape exactly.
 
+5. **Pulled in** (before the blending, on every guide, traced or not): points drawn more
+   than `pull_slack` px outside the region on any layer, not hidden by the bust, go to
+   `pull_margin` px inside the nearest hair pixel at their depth (`pull_inside`).
+
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
-Cost on the project's 2-core machine: about 4–6 ms for 1K strands (all guides) and
-about as much again at 9K (1K guides, the change sampled per strand), see bench/fit.py.
+Its cost is in docs/BENCHMARKS.md (bench/fit.py).
 """
 
 from __future__ import annotations
