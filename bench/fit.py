@@ -30,7 +30,7 @@ def main() -> None:
 
     import numpy as np
 
-    from service import pipeline
+    from service.flow import deliver
     from service.inference.model import HairNetModel
     from service.inference.work import StrandJob, run_batch
     from service.preprocess import preprocess
@@ -55,10 +55,10 @@ def main() -> None:
         first = first or (image, view)
         grid = grids(1024)
         out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
-        target = pipeline.FitTarget(image, view)
-        off = pipeline.finish(runtime, out, grid, True)
-        on = pipeline.finish(
-            runtime, out, grid, True, pipeline.fit_change(runtime, out, grid, target)
+        target = deliver.FitTarget(image, view)
+        off = deliver.finish(runtime, out, grid, True)
+        on = deliver.finish(
+            runtime, out, grid, True, deliver.fit_change(runtime, out, grid, target)
         )
         r_off = fit.reprojection(off, image, view, model.bust)
         r_on = fit.reprojection(on, image, view, model.bust)
@@ -69,7 +69,7 @@ def main() -> None:
     if first is None:
         return
     image, view = first
-    target = pipeline.FitTarget(image, view)
+    target = deliver.FitTarget(image, view)
     print(f"\nlatency, median of {a.n} (ms): reconstruct = fit + finish; fit off / on")
     print(f"{'strands':>8} {'off':>8} {'on':>8} {'fit':>8} {'added':>8}")
     for count in (1024, 9000):
@@ -78,11 +78,11 @@ def main() -> None:
         t_off, t_on, t_fit = [], [], []
         for _ in range(a.n):
             t0 = time.perf_counter()
-            pipeline.finish(runtime, out, grid, True)
+            deliver.finish(runtime, out, grid, True)
             t1 = time.perf_counter()
-            change = pipeline.fit_change(runtime, out, grid, target)
+            change = deliver.fit_change(runtime, out, grid, target)
             t2 = time.perf_counter()
-            pipeline.finish(runtime, out, grid, True, change)
+            deliver.finish(runtime, out, grid, True, change)
             t3 = time.perf_counter()
             t_off.append(t1 - t0)
             t_on.append(t3 - t1)

@@ -17,7 +17,7 @@ from fastapi.staticfiles import StaticFiles
 from . import edge, errors
 from .inference.model import ModelLoadError
 from .metrics import Metrics
-from .middleware import ServiceMiddleware
+from .middleware.stack import ServiceMiddleware
 from .routers import health, interpolate, metrics, reconstruct
 from .runtime import Runtime
 from .schemas import InterpolateRequest

@@ -7,20 +7,25 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
-from .. import pipeline
-from ..deps import RuntimeDep, SettingsDep, TicketDep
-from ..forms import strict_reconstruct_form
-from ..inference.model import POINTS
-from ..inference.work import StrandJob
-from ..responses import (
-    BINARY_CONTENT,
+from ..answers.debug_images import debug_json
+from ..answers.fields import (
     latent_header,
     latent_list,
     server_timing,
     summary,
     timings_ms,
+    view_header,
+    view_json,
 )
+from ..answers.json_body import answer_json
+from ..answers.strand_files import BINARY_CONTENT, answer_file
+from ..deps import RuntimeDep, SettingsDep, TicketDep
+from ..flow import deliver, prepare
+from ..flow.offload import in_thread, run_jobs
+from ..inference.model import POINTS
+from ..inference.work import StrandJob
 from ..schemas import DEFAULT_STRANDS, ERROR_RESPONSES, FormatName, InputKind, ReconstructResponse
+from ..uploads import check_strands, parse_view, read_upload, strict_reconstruct_form
 
 router = APIRouter(tags=["reconstruct"])
 
@@ -80,22 +85,22 @@ async def reconstruct(
 ):
     t_start = time.perf_counter()
     ticket.check("read")  # the body is in: a slow upload may have used up the deadline
-    pipeline.check_strands(strands, settings)
-    given_view = pipeline.parse_view(view, input)
-    data = await pipeline.read_upload(image, "image", settings)
-    mask_data = await pipeline.read_upload(mask, "mask", settings)
+    check_strands(strands, settings)
+    given_view = parse_view(view, input)
+    data = await read_upload(image, "image", settings)
+    mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug
-    prepared, grid = await pipeline.in_thread(
-        ticket, pipeline.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
+    prepared, grid = await in_thread(
+        ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
         given_view, wants_view, limiter=runtime.cpu, stage="preprocess",
     )  # fmt: skip
     t_queue = time.perf_counter()
     job = StrandJob(image=prepared.image, grid=grid)
-    (out,) = await pipeline.run_jobs(runtime, [job], ticket)
+    (out,) = await run_jobs(runtime, [job], ticket)
     t_model = time.perf_counter() - t_queue
-    target = pipeline.FitTarget(prepared.image, prepared.view) if fit else None
-    answer = await pipeline.in_thread(
-        ticket, pipeline.deliver, runtime, out, grid, refine, format, bust, target, prepared,
+    target = deliver.FitTarget(prepared.image, prepared.view) if fit else None
+    answer = await in_thread(
+        ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
         limiter=runtime.cpu, stage="reconstruct",
     )  # fmt: skip
     timings = {**prepared.timings}
@@ -116,21 +121,19 @@ async def reconstruct(
         "X-Fit": "true" if fit else "false",
     }
     if prepared.view is not None:
-        headers["X-View"] = pipeline.view_header(prepared.view)
+        headers["X-View"] = view_header(prepared.view)
     if format != "json":
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
-        return await pipeline.answer_file(
-            runtime, ticket, answer.payload, f.media_type, f.filename, headers
-        )
+        return await answer_file(runtime, ticket, answer.payload, f.media_type, f.filename, headers)
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
         "latent": latent_list(out.latent),
         "strands": answer.payload,
         "fit": fit,
-        "view": pipeline.view_json(prepared.view, prepared.view_source),
-        "debug": pipeline.debug_json(
+        "view": view_json(prepared.view, prepared.view_source),
+        "debug": debug_json(
             None if prepared.debug is None else {**prepared.debug, **(answer.pngs or {})}
         ),
     }
-    return await pipeline.answer_json(runtime, ticket, content, headers)
+    return await answer_json(runtime, ticket, content, headers)

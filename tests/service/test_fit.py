@@ -181,7 +181,8 @@ def test_view_is_estimated_without_the_field(client, orientation_png):
 
 
 def test_fit_false_is_the_unfitted_answer(client, orientation_png):
-    from service import pipeline
+    from service.answers.json_body import strands_json
+    from service.flow.deliver import finish
     from service.inference.work import StrandJob, run_batch
     from service.preprocess import orientation_upload
 
@@ -194,7 +195,7 @@ def test_fit_false_is_the_unfitted_answer(client, orientation_png):
     out = run_batch(
         runtime.model, [StrandJob(image=orientation_upload(orientation_png), grid=grid)]
     )
-    expected = pipeline.strands_json(pipeline.finish(runtime, out[0], grid, True))
+    expected = strands_json(finish(runtime, out[0], grid, True))
     assert np.array_equal(np.asarray(r.json()["strands"], np.float32), expected)
 
 

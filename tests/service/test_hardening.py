@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from svc_helpers import assert_error, upload
 
-from service import pipeline
+from service.flow import prepare
 from service.preprocess import intake
 
 Z = [0.0] * 512
@@ -35,14 +35,14 @@ def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_p
     Retry-After) instead of piling more work onto a busy CPU."""
     release = threading.Event()
     entered = threading.Event()
-    inner = pipeline.prepare_job
+    inner = prepare.prepare_job
 
     def blocking(*args):
         entered.set()
         release.wait(30)
         return inner(*args)
 
-    monkeypatch.setattr(pipeline, "prepare_job", blocking)
+    monkeypatch.setattr(prepare, "prepare_job", blocking)
     with make_client(max_in_flight=1, request_timeout_s=0.5) as c:
         admission = c.app.state.runtime.admission
         try:
@@ -55,7 +55,7 @@ def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_p
         finally:
             release.set()
         wait_for(lambda: admission.active == 0)
-        monkeypatch.setattr(pipeline, "prepare_job", inner)
+        monkeypatch.setattr(prepare, "prepare_job", inner)
         r = c.post("/reconstruct", **upload(orientation_png, strands=10, format="data"))
         assert r.status_code == 200
         metrics = c.get("/metrics").text

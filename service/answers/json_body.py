@@ -1,23 +1,15 @@
-"""Building answers: JSON (fast path for big strand lists), binary files, common headers."""
+"""The JSON answer: compact JSON written in pieces off the event loop, sent unjoined."""
 
 from __future__ import annotations
 
-import base64
 import json
 
 import numpy as np
 from fastapi import Response
 
-from .inference.model import POINTS
-
-BINARY_CONTENT = {
-    "application/x-npz": {"schema": {"type": "string", "format": "binary"}},
-    "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
-    "application/octet-stream": {
-        "schema": {"type": "string", "format": "binary"},
-    },
-    "application/zip": {"schema": {"type": "string", "format": "binary"}},
-}
+from ..admission import Ticket
+from ..flow.offload import in_thread
+from ..runtime import Runtime
 
 
 def dumps_json(content: object) -> bytes:
@@ -99,38 +91,47 @@ def json_response(content: object, headers: dict[str, str] | None = None) -> Res
     return Response(dumps_json(content), media_type="application/json", headers=headers)
 
 
-def latent_list(z: np.ndarray) -> list[float]:
-    """(D,) float32 → shortest decimal that reads back as the same float32."""
-    return [float(str(v)) for v in np.asarray(z, np.float32)]
+def strands_json(strands: np.ndarray):
+    """(n, p, 3) float32 → what `dumps_json` writes as nested lists, 0.1 mm.
+
+    With orjson: the rounded float32 array itself (orjson writes numpy arrays natively,
+    about 5× faster than building lists: 0.3 s instead of 1.5 s for 30K strands on 2 busy
+    cores); without: `hairnet.formats.arrays.to_json` lists.
+    """
+    from hairnet.formats.arrays import JSON_DECIMALS, to_json
+
+    try:
+        import orjson  # noqa: F401
+    except ImportError:
+        return to_json(strands)
+    return np.round(np.asarray(strands, np.float32), JSON_DECIMALS) + np.float32(0.0)
 
 
-def latent_header(z: np.ndarray) -> str:
-    """(D,) float32 → base64 of its little-endian bytes (the `X-Latent` header)."""
-    return base64.b64encode(np.asarray(z, "<f4").tobytes()).decode("ascii")
+class BodyPieces(Response):
+    """A 200 answer whose body is sent as several pieces (no join into one buffer)."""
+
+    def __init__(self, pieces: list[bytes], media_type: str, headers: dict[str, str]):
+        self.pieces = pieces
+        super().__init__(b"", media_type=media_type, headers=headers)
+        length = str(sum(len(p) for p in pieces)).encode()
+        self.raw_headers = [
+            (k, length if k == b"content-length" else v) for k, v in self.raw_headers
+        ]
+
+    async def __call__(self, scope, receive, send) -> None:
+        await send(
+            {"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers}
+        )
+        last = len(self.pieces) - 1
+        for i, piece in enumerate(self.pieces):
+            await send({"type": "http.response.body", "body": piece, "more_body": i < last})
+        if not self.pieces:
+            await send({"type": "http.response.body", "body": b""})
 
 
-def timings_ms(timings: dict[str, float]) -> dict[str, float]:
-    """stage → seconds  ⇒  stage → milliseconds, rounded to 0.01 ms."""
-    return {k: round(1000.0 * v, 2) for k, v in timings.items()}
-
-
-def server_timing(timings_in_ms: dict[str, float]) -> str:
-    """The `Server-Timing` header (browsers' devtools show it)."""
-    return ", ".join(f"{k.replace('.', '-')};dur={v}" for k, v in timings_in_ms.items())
-
-
-def file_response(data: bytes, media_type: str, filename: str, headers: dict[str, str]) -> Response:
-    headers = {"Content-Disposition": f'attachment; filename="{filename}"', **headers}
-    return Response(data, media_type=media_type, headers=headers)
-
-
-def summary(version: str, count: int, height: int, width: int, ms: dict[str, float]) -> dict:
-    """The fields every strand answer starts with: model, counts, grid, timings (ms)."""
-    return {
-        "model_version": version,
-        "strand_count": count,
-        "points_per_strand": POINTS,
-        "point_count": count * POINTS,
-        "grid": {"height": height, "width": width},
-        "timings": ms,
-    }
+async def answer_json(runtime: Runtime, ticket: Ticket, content: object, headers: dict) -> Response:
+    """The JSON answer, serialised off the event loop in pieces (stage `serialise`)."""
+    pieces = await in_thread(
+        ticket, dumps_json_pieces, content, limiter=runtime.cpu, stage="serialise"
+    )
+    return BodyPieces(pieces, "application/json", headers)

@@ -1,0 +1,66 @@
+"""Strand files: the format dispatch (`export`), ZIPs of frames, file answers."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import numpy as np
+from fastapi import Response
+
+from ..admission import Ticket
+from ..reconstruct.density import StrandGrid
+from ..runtime import Runtime
+
+BINARY_CONTENT = {
+    "application/x-npz": {"schema": {"type": "string", "format": "binary"}},
+    "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
+    "application/octet-stream": {
+        "schema": {"type": "string", "format": "binary"},
+    },
+    "application/zip": {"schema": {"type": "string", "format": "binary"}},
+}
+
+
+def export(
+    runtime: Runtime,
+    fmt: str,
+    strands: np.ndarray,
+    latent: np.ndarray,
+    grid: StrandGrid,
+    bust: bool,
+) -> bytes:
+    """Strands → file bytes in a binary format (every format but json). GLB and USD
+    carry the groom attributes (`hairnet.formats.groom`): root (u, v) and guide flag of
+    each strand from its grid cell, widths tapering to the tip."""
+    f = runtime.formats[fmt]
+    mesh = runtime.bust_mesh() if bust else None
+    if fmt == "npz":
+        return f.dumps(strands, roots=grid.roots, latent=latent.astype(np.float32))
+    if fmt in ("glb", "usd"):
+        from hairnet.formats.groom import Groom
+
+        groom = Groom.of(grid.root_uv(), grid.guides())
+        return f.dumps(strands, bust_mesh=mesh, groom=groom)
+    return f.dumps(strands)
+
+
+def zip_frames(files: list[bytes], extension: str) -> bytes:
+    """Several files of one format → one ZIP archive (frame-000.ext, …), stored."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for i, data in enumerate(files):
+            z.writestr(f"frame-{i:03d}.{extension}", data)
+    return buf.getvalue()
+
+
+def file_response(data: bytes, media_type: str, filename: str, headers: dict[str, str]) -> Response:
+    headers = {"Content-Disposition": f'attachment; filename="{filename}"', **headers}
+    return Response(data, media_type=media_type, headers=headers)
+
+
+async def answer_file(
+    runtime: Runtime, ticket: Ticket, data: bytes, media_type: str, filename: str, headers: dict
+) -> Response:
+    ticket.check("serialise")
+    return file_response(data, media_type, filename, headers)

@@ -1,0 +1,106 @@
+"""Network output → answer payload: the fitting stage, the paper §3.4 reconstruction, then
+the file (`answers.strand_files.export`) or the JSON strands, in one worker-thread hop."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hairnet.camera import View
+
+from ..answers.debug_images import strand_pngs
+from ..answers.json_body import strands_json
+from ..answers.strand_files import export
+from ..inference.work import StrandOutput
+from ..reconstruct import fit as fitting
+from ..reconstruct.density import StrandGrid
+from ..reconstruct.refine import absolute, reconstruct
+from ..runtime import Runtime
+from .prepare import Prepared
+
+
+@dataclass(frozen=True)
+class FitTarget:
+    """What the fitting stage fits to: image (3, 256, 256) SPEC §5 input and its view."""
+
+    image: np.ndarray
+    view: View
+
+
+def fit_change(
+    runtime: Runtime, out: StrandOutput, grid: StrandGrid, target: FitTarget
+) -> fitting.Change:
+    """The fitting stage (`service.reconstruct.fit`) on the network's absolute strands."""
+    params = runtime.fit_params
+    plan = fitting.guide_cache(grid.height, grid.width, grid.cells, params)
+    guides = absolute(out.positions, grid.roots, out.cells, plan.strands)
+    return fitting.change(plan, guides, target.image, target.view, runtime.model.bust, params)
+
+
+def finish(
+    runtime: Runtime,
+    out: StrandOutput,
+    grid: StrandGrid,
+    refine: bool,
+    change: fitting.Change | None = None,
+) -> np.ndarray:
+    """Network output → final strands (n, 100, 3) float32 metres (paper §3.4), moved by
+    the fitting stage's change first when one is given."""
+    shift = None if change is None else (change.index, change.rows)
+    return reconstruct(
+        out.positions,
+        out.curvature_map,
+        grid.roots,
+        runtime.model.bust,
+        runtime.params,
+        refine=refine,
+        phase_seed=grid.cells,
+        threads=int(runtime.cpu.total_tokens) if runtime.cpu else 1,
+        cells=out.cells,
+        shift=shift,
+    )
+
+
+@dataclass
+class Delivered:
+    """One hairstyle's strands as the answer carries them, and the two stages' seconds.
+
+    payload : file bytes (binary formats), or `strands_json`'s value (format json)
+    """
+
+    payload: object
+    reconstruct_s: float
+    export_s: float
+    fit_s: float = 0.0
+    pngs: dict[str, bytes] | None = None
+
+
+def deliver(
+    runtime: Runtime,
+    out: StrandOutput,
+    grid: StrandGrid,
+    refine: bool,
+    fmt: str,
+    bust: bool,
+    target: FitTarget | None = None,
+    prepared: Prepared | None = None,
+) -> Delivered:
+    """Network output → answer payload: the fitting stage (with a `target`), `finish`,
+    then `export` or `strands_json`, in one worker-thread hop (runs in one; each hop
+    costs the event loop and a thread wake-up). With a `prepared` that asked for debug
+    images and has a view, the strands are drawn over the input (and the photo)."""
+    t0 = time.perf_counter()
+    change = fit_change(runtime, out, grid, target) if target is not None else None
+    t1 = time.perf_counter()
+    hair = finish(runtime, out, grid, refine, change)
+    t2 = time.perf_counter()
+    if fmt == "json":
+        payload = strands_json(hair)
+    else:
+        payload = export(runtime, fmt, hair, out.latent, grid, bust)
+    pngs = None
+    if prepared is not None and prepared.debug is not None and prepared.view is not None:
+        pngs = strand_pngs(hair, prepared)
+    return Delivered(payload, t2 - t1, time.perf_counter() - t2, t1 - t0, pngs)

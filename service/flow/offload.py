@@ -1,0 +1,100 @@
+"""Running a request's stages off the event loop under its deadline: CPU work in a worker
+thread (`in_thread`), model work through the batching queue (`run_jobs`)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import anyio
+
+from ..admission import Ticket
+from ..inference.batching import DeadlineExceeded, QueueFull
+from ..inference.work import StrandJob, StrandOutput
+from ..runtime import Runtime
+
+
+async def in_thread(
+    work: Ticket | float,
+    fn,
+    *args,
+    limiter: anyio.CapacityLimiter | None = None,
+    stage: str | None = None,
+):
+    """fn(*args) in a worker thread, given up at the deadline.
+
+    work : the request's `Ticket` (its deadline, counted from arrival), or a deadline
+        (time.monotonic seconds)
+    limiter : at most this many such calls at once (`Runtime.cpu`: one per core, so that
+        per-request numpy work cannot starve the model worker of the cores)
+    stage : the stage's name in `hairnet_admission_total` (with a ticket)
+    raises DeadlineExceeded when the deadline has passed before the stage starts (also
+    after waiting for a core) or passes while it runs (the thread runs on, its result is
+    dropped; it holds the ticket until it ends, so the admission budget is given back only
+    when its CPU is free)
+    """
+    ticket = work if isinstance(work, Ticket) else None
+    deadline = ticket.deadline if ticket is not None else float(work)
+    if ticket is not None and stage is not None:
+        ticket.check(stage)
+    elif time.monotonic() >= deadline:
+        raise DeadlineExceeded()
+    state = {"started": False, "abandoned": False}
+    lock = threading.Lock()
+
+    def run():
+        with lock:
+            if state["abandoned"]:
+                return None
+            state["started"] = True
+        try:
+            if time.monotonic() >= deadline:  # waited past it for a core
+                raise DeadlineExceeded()
+            return fn(*args)
+        finally:
+            if ticket is not None:
+                ticket.drop()
+
+    if ticket is not None:
+        ticket.hold()
+    try:
+        with anyio.fail_after(max(deadline - time.monotonic(), 0.0)):
+            return await anyio.to_thread.run_sync(run, abandon_on_cancel=True, limiter=limiter)
+    except (TimeoutError, DeadlineExceeded):
+        if ticket is not None and stage is not None:
+            ticket.expired(stage)
+        raise DeadlineExceeded() from None
+    finally:
+        with lock:
+            never_ran = not state["started"]
+            state["abandoned"] = True
+        if never_ran and ticket is not None:
+            ticket.drop()
+
+
+async def run_jobs(
+    runtime: Runtime, jobs: list[StrandJob], work: Ticket | float
+) -> list[StrandOutput]:
+    """Send jobs through the batching queue, at most one batch at a time; results in order.
+
+    (Submitting in batch-sized chunks keeps a long sequence from filling the queue alone.)
+    work : the request's Ticket (stage `model`), or a deadline
+    """
+    ticket = work if isinstance(work, Ticket) else None
+    deadline = ticket.deadline if ticket is not None else float(work)
+    outs: list[StrandOutput] = []
+    size = runtime.settings.max_batch
+    for start in range(0, len(jobs), size):
+        if ticket is not None:
+            ticket.check("model")
+        try:
+            outs += await runtime.batcher.submit_many(jobs[start : start + size], deadline)
+        except DeadlineExceeded:
+            if ticket is not None:
+                ticket.expired("model")
+            raise
+        except QueueFull:
+            if ticket is not None:
+                ticket.admission.count("model", "refused")
+            raise
+    return outs
