@@ -2,7 +2,7 @@
 
 `Bust.push_out` is the vectorised numpy reference. Compiled loops that walk strands point
 by point (the generator's growth, training/synth/kernels.py, and the service's
-reconstruction, service/reconstruct/kernels.py) use these instead: the ellipsoids come
+reconstruction, service/reconstruct/refine_kernels.py) use these instead: the ellipsoids come
 pre-digested by `colliders`, and `outside` tests a point with a few multiplications, no
 division or square root, so the common case (a point outside the body) costs almost
 nothing. Tests check both against `Bust.push_out`.

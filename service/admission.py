@@ -32,7 +32,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from .inference.batching import DeadlineExceeded
+from .inference.job_errors import DeadlineExceeded
 
 PREDICT_FRACTION = 0.8  # admit while the predicted finish lies within 80 % of the deadline
 RATE_WINDOW = 64  # completions the service rate is measured over

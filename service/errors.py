@@ -14,7 +14,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .inference.batching import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
+from .inference.job_errors import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
 from .preprocess.errors import PreprocessError
 
 log = logging.getLogger("hairnet.service")

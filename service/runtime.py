@@ -17,6 +17,7 @@ import anyio
 import numpy as np
 
 from .admission import Admission
+from .cores import cpu_cores
 from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
 from .inference.work import StrandJob, run_batch
@@ -26,7 +27,7 @@ from .reconstruct import view as view_estimate
 from .reconstruct.density import GridCache
 from .reconstruct.refine import RefineParams
 from .schemas import DEFAULT_STRANDS
-from .settings import Settings, cpu_cores
+from .settings import Settings
 
 log = logging.getLogger("hairnet.service")
 

@@ -1,14 +1,13 @@
 """Service settings: one validated pydantic-settings class, read from `HAIRNET_*` variables.
 
 Every field below is documented in the README's settings table (generated from the
-`Field` descriptions: `python -m service.settings` prints it). Unsafe or nonsensical
+`Field` descriptions: `python -m service.settings_table` prints it). Unsafe or nonsensical
 values are refused at start-up with a message naming the variable, instead of producing a
 server that misbehaves under load.
 """
 
 from __future__ import annotations
 
-import os
 import re
 from functools import lru_cache
 from pathlib import Path
@@ -17,18 +16,12 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from . import cores
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
 MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers (~0.3 GB at 30K strands)
 _ORIGIN = re.compile(r"^https?://[A-Za-z0-9.\-\[\]:]+(:\d{1,5})?$")
-
-
-def cpu_cores() -> int:
-    """CPU cores this process may use (affinity-aware), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _split_list(value: object) -> object:
@@ -74,7 +67,7 @@ class Settings(BaseSettings):
 
     # ---------------------------------------------------------------- batching
     workers: int = Field(
-        default_factory=lambda: min(cpu_cores(), MAX_DEFAULT_WORKERS),
+        default_factory=lambda: min(cores.cpu_cores(), MAX_DEFAULT_WORKERS),
         ge=1,
         le=64,
         description="Model worker threads, batches in flight (default: the CPU cores, at most "
@@ -259,21 +252,3 @@ class Settings(BaseSettings):
 def get_settings() -> Settings:
     """The process-wide settings (cached: the environment is read once)."""
     return Settings()
-
-
-def settings_table() -> str:
-    """A Markdown table of every setting: variable, default, meaning."""
-    rows = ["| variable | default | meaning |", "|---|---|---|"]
-    for name, field in Settings.model_fields.items():
-        if field.default_factory is not None:
-            default = "cores" if name == "workers" else "(empty)"
-        else:
-            default = field.default
-            if isinstance(default, Path):
-                default = os.path.relpath(default, ROOT)
-        rows.append(f"| `HAIRNET_{name.upper()}` | `{default}` | {field.description} |")
-    return "\n".join(rows)
-
-
-if __name__ == "__main__":
-    print(settings_table())

@@ -9,7 +9,7 @@ import time
 import anyio
 
 from ..admission import Ticket
-from ..inference.batching import DeadlineExceeded, QueueFull
+from ..inference.job_errors import DeadlineExceeded, QueueFull
 from ..inference.work import StrandJob, StrandOutput
 from ..runtime import Runtime
 

@@ -14,10 +14,11 @@ import numpy as np
 from hairnet.camera import IMAGE_SIZE, View
 
 from ..answers.debug_images import orientation_pngs
+from ..cores import cpu_cores
 from ..errors import invalid
 from ..reconstruct.density import StrandGrid
 from ..runtime import Runtime
-from ..settings import Settings, cpu_cores
+from ..settings import Settings
 
 
 @dataclass

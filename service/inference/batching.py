@@ -26,21 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-
-class QueueFull(Exception):
-    """The queue holds `queue_size` jobs; the caller should retry later."""
-
-
-class DeadlineExceeded(Exception):
-    """The job's deadline passed before its result was ready."""
-
-
-class ShuttingDown(Exception):
-    """The batcher is draining and accepts no new jobs."""
-
-
-class BatchFailed(Exception):
-    """The model raised while running the batch this job was in."""
+from .job_errors import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
 
 
 class Observer(Protocol):

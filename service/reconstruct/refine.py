@@ -18,7 +18,7 @@
    moved onto that surface (`Bust.push_out`'s rule), so no output point is inside the body.
 
 Steps 2–3 are the optional "refinement"; 1 and 4 always run. The loop is compiled
-(service/reconstruct/kernels.py): 30K strands × 100 points take about 190 ms on one core
+(service/reconstruct/refine_kernels.py): 30K strands × 100 points take about 190 ms on one core
 of the project's machine and 100–150 ms on two (numpy took 1.1 s), 1K strands about 7 ms.
 """
 
@@ -33,7 +33,7 @@ import numpy as np
 from hairnet.bust import Bust
 from hairnet.collide import colliders
 
-from . import kernels
+from . import refine_kernels as kernels
 
 # Float32 output of a point placed exactly on the grown surface can round to just inside
 # it; 2 µm more than asked (float32 resolves ~0.1 µm at 2 m) keeps every point outside.

@@ -8,13 +8,8 @@ import time
 
 import pytest
 
-from service.inference.batching import (
-    Batcher,
-    BatchFailed,
-    DeadlineExceeded,
-    QueueFull,
-    ShuttingDown,
-)
+from service.inference.batching import Batcher
+from service.inference.job_errors import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
 
 
 class Recorder:

@@ -8,7 +8,7 @@ import pytest
 from hairnet.bust import Bust
 from hairnet.scalp import cell_centres, grid_scalp, roots_at
 from hairnet.strands import curvature, parallel_frames, smooth
-from service.reconstruct import kernels
+from service.reconstruct import helix_kernels
 from service.reconstruct.density import GridCache, bilinear_matrix, grid_side, upsample
 from service.reconstruct.refine import RefineParams, reconstruct, refine_with_radius
 
@@ -102,7 +102,7 @@ def test_frames_match_the_core_parallel_frames():
     strand = _absolute(offsets, roots)[3].astype(np.float64)  # (p, 3)
     p = len(strand)
     t, normal = np.empty((3, p)), np.empty((3, p))
-    kernels.parallel_frames(np.ascontiguousarray(strand.T), t, normal, np.empty((9, p)))
+    helix_kernels.parallel_frames(np.ascontiguousarray(strand.T), t, normal, np.empty((9, p)))
     t_ref, n_ref, _ = parallel_frames(strand[None])
     np.testing.assert_allclose(t.T, t_ref[0], atol=1e-9)
     np.testing.assert_allclose(normal.T, n_ref[0], atol=1e-9)
@@ -110,7 +110,7 @@ def test_frames_match_the_core_parallel_frames():
 
 def test_polynomial_cos_sin():
     x = np.linspace(0, np.pi / 2, 1001)
-    c, s = np.array([kernels._cos_sin(v) for v in x]).T
+    c, s = np.array([helix_kernels._cos_sin(v) for v in x]).T
     assert np.abs(c - np.cos(x)).max() < 1e-7 and np.abs(s - np.sin(x)).max() < 1e-7
 
 

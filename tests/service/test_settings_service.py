@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
-from service.settings import Settings, get_settings, settings_table
+from service.settings import Settings, get_settings
+from service.settings_table import settings_table
 
 
 def test_environment_prefix(monkeypatch, tmp_path):
@@ -81,8 +82,9 @@ def test_blas_threads_applied_at_start(make_client, threads):
 def test_default_workers_follow_the_cores_within_bounds(monkeypatch):
     """One worker per core, but never more than the field allows (a 96-core host must
     still start) nor more than MAX_DEFAULT_WORKERS."""
-    import service.settings as settings_module
+    import service.cores
+    from service.settings import MAX_DEFAULT_WORKERS
 
-    for cores, want in [(1, 1), (2, 2), (16, 16), (96, settings_module.MAX_DEFAULT_WORKERS)]:
-        monkeypatch.setattr(settings_module, "cpu_cores", lambda c=cores: c)
+    for cores, want in [(1, 1), (2, 2), (16, 16), (96, MAX_DEFAULT_WORKERS)]:
+        monkeypatch.setattr(service.cores, "cpu_cores", lambda c=cores: c)
         assert Settings().workers == want
