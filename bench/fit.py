@@ -32,7 +32,7 @@ def main() -> None:
 
     from service.flow import deliver
     from service.inference.model import HairNetModel
-    from service.inference.work import StrandJob, run_batch
+    from service.inference.strand_jobs import StrandJob, run_batch
     from service.preprocess import preprocess
     from service.reconstruct import fit
     from service.reconstruct.density import GridCache

@@ -54,7 +54,7 @@ def ceilings(
 
     from hairnet.formats import FORMATS
     from service.inference.model import HairNetModel
-    from service.inference.work import StrandJob, run_batch
+    from service.inference.strand_jobs import StrandJob, run_batch
     from service.preprocess import orientation_upload
     from service.reconstruct.density import GridCache
     from service.reconstruct.refine import RefineParams, reconstruct

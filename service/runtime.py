@@ -20,7 +20,7 @@ from .admission import Admission
 from .cores import cpu_cores
 from .inference.batching import Batcher
 from .inference.model import IMAGE_SHAPE, HairNetModel
-from .inference.work import StrandJob, run_batch
+from .inference.strand_jobs import StrandJob, run_batch
 from .metrics import Metrics
 from .reconstruct import fit, refine
 from .reconstruct import view as view_estimate

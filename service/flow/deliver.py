@@ -13,7 +13,7 @@ from hairnet.camera import View
 from ..answers.debug_images import strand_pngs
 from ..answers.json_body import strands_json
 from ..answers.strand_files import export
-from ..inference.work import StrandOutput
+from ..inference.strand_jobs import StrandOutput
 from ..reconstruct import fit as fitting
 from ..reconstruct.density import StrandGrid
 from ..reconstruct.refine import absolute, reconstruct

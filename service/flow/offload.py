@@ -10,7 +10,7 @@ import anyio
 
 from ..admission import Ticket
 from ..inference.job_errors import DeadlineExceeded, QueueFull
-from ..inference.work import StrandJob, StrandOutput
+from ..inference.strand_jobs import StrandJob, StrandOutput
 from ..runtime import Runtime
 
 

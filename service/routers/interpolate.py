@@ -25,7 +25,7 @@ from ..errors import ServiceError, invalid
 from ..flow import deliver, prepare
 from ..flow.offload import in_thread, run_jobs
 from ..inference.model import POINTS
-from ..inference.work import StrandJob
+from ..inference.strand_jobs import StrandJob
 from ..preprocess.errors import PreprocessError
 from ..schemas import ERROR_RESPONSES, InterpolateResponse
 from ..settings import Settings

@@ -23,7 +23,7 @@ from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..flow import deliver, prepare
 from ..flow.offload import in_thread, run_jobs
 from ..inference.model import POINTS
-from ..inference.work import StrandJob
+from ..inference.strand_jobs import StrandJob
 from ..schemas import DEFAULT_STRANDS, ERROR_RESPONSES, FormatName, InputKind, ReconstructResponse
 from ..uploads import check_strands, parse_view, read_upload, strict_reconstruct_form
 

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 
 import service.runtime as runtime  # noqa: E402
 from service.app import main  # noqa: E402
-from service.inference.work import run_batch  # noqa: E402
+from service.inference.strand_jobs import run_batch  # noqa: E402
 
 POISON = (0.123, -0.456)
 

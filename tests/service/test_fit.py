@@ -183,7 +183,7 @@ def test_view_is_estimated_without_the_field(client, orientation_png):
 def test_fit_false_is_the_unfitted_answer(client, orientation_png):
     from service.answers.json_body import strands_json
     from service.flow.deliver import finish
-    from service.inference.work import StrandJob, run_batch
+    from service.inference.strand_jobs import StrandJob, run_batch
     from service.preprocess import orientation_upload
 
     r = client.post("/reconstruct", **upload(orientation_png, fit=False, strands=500))

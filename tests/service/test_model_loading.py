@@ -59,7 +59,7 @@ def test_a_batch_alone_runs_on_the_wide_sessions(dev_model_dir):
     picks the wide or the one-thread sessions."""
     import numpy as np
 
-    from service.inference.work import StrandJob, run_batch
+    from service.inference.strand_jobs import StrandJob, run_batch
     from service.reconstruct.density import GridCache
 
     m = HairNetModel.load(dev_model_dir, intra_op_threads=1, wide_threads=2)
