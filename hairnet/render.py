@@ -22,29 +22,6 @@ def body_depth(view: View, bust: Bust, size: int = IMAGE_SIZE) -> np.ndarray:
     return t * depth_per_t
 
 
-def splat_points(
-    points: np.ndarray, values: np.ndarray, view: View
-) -> tuple[np.ndarray, np.ndarray]:
-    """Z-buffer world points as one-pixel splats; the nearest point wins each pixel.
-
-    points : (n, 3) float, metres, world frame
-    values : (n,) float32, carried to the image with the winning point (e.g. a direction)
-    returns : depth (256, 256) float64 (inf where empty); value (256, 256) float32
-    """
-    px, depth = project(points, view)
-    col = np.floor(px[:, 0]).astype(np.int64)
-    row = np.floor(px[:, 1]).astype(np.int64)
-    ok = (col >= 0) & (col < IMAGE_SIZE) & (row >= 0) & (row < IMAGE_SIZE) & (depth > 0)
-    idx = row[ok] * IMAGE_SIZE + col[ok]
-    d = depth[ok]
-    zbuf = np.full(IMAGE_SIZE * IMAGE_SIZE, np.inf)
-    np.minimum.at(zbuf, idx, d)
-    win = d <= zbuf[idx]
-    out = np.zeros(IMAGE_SIZE * IMAGE_SIZE, np.float32)
-    out[idx[win]] = np.asarray(values)[ok][win]
-    return zbuf.reshape(IMAGE_SIZE, IMAGE_SIZE), out.reshape(IMAGE_SIZE, IMAGE_SIZE)
-
-
 def visibility(points: np.ndarray, view: View, zbuf: np.ndarray, tol: float = 0.05) -> np.ndarray:
     """SPEC §4 visibility: depth within `tol` of the nearest surface at the point's pixel.
 

@@ -14,7 +14,6 @@ from pydantic import BaseModel, ConfigDict, Field
 FormatName = Literal["json", "npz", "glb", "data", "hair", "usd"]
 InputKind = Literal["photo", "orientation"]
 DEFAULT_STRANDS = 1024
-STRANDS_CAP = 30_000  # the paper's densest setting; HAIRNET_MAX_STRANDS may lower it
 
 Point = list[float]
 

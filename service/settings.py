@@ -242,11 +242,6 @@ class Settings(BaseSettings):
         """Requests admitted at once (`max_in_flight`, or workers + queue_size)."""
         return self.max_in_flight or self.workers + self.queue_size
 
-    @property
-    def graph_dir(self) -> Path:
-        """Folder holding the three ONNX graphs of the chosen precision."""
-        return self.model_dir / "int8" if self.precision == "int8" else self.model_dir
-
 
 @lru_cache
 def get_settings() -> Settings:

@@ -11,8 +11,8 @@
 USD's media type: IANA registers only `model/vnd.usda` (text) and `model/vnd.usdz+zip`
 (package); binary crate (`.usdc`) has no registered type, and `model/vnd.usd` is not
 registered, so the service sends crate as `application/octet-stream` (with the `.usdc`
-file name telling tools what it is). JSON is produced by the API itself, with
-`arrays.to_json`.
+file name telling tools what it is). JSON is produced by the API itself (the same nested
+lists, 0.1 mm, as `arrays.to_json` makes).
 
 Every format's `dumps(strands, **options) -> bytes` takes `strands` (n, p, 3) float32 in
 metres, SPEC §1 frame; every `loads(data) -> strands` gives them back, as (n, p, 3) or a

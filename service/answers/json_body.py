@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
+import orjson
 from fastapi import Response
 
 from ..admission import Ticket
@@ -13,11 +12,8 @@ from ..runtime import Runtime
 
 
 def dumps_json(content: object) -> bytes:
-    """Compact JSON; orjson when installed (about 10× faster on 3 M coordinates)."""
-    try:
-        import orjson
-    except ImportError:
-        return json.dumps(content, separators=(",", ":"), allow_nan=False).encode()
+    """Compact JSON by orjson (about 10× faster than `json` on 3 M coordinates), numpy
+    arrays written natively."""
     return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
@@ -87,23 +83,13 @@ def _coalesce(pieces: list[bytes]) -> list[bytes]:
     return out
 
 
-def json_response(content: object, headers: dict[str, str] | None = None) -> Response:
-    return Response(dumps_json(content), media_type="application/json", headers=headers)
+def strands_json(strands: np.ndarray) -> np.ndarray:
+    """(n, p, 3) float32 → what `dumps_json` writes as nested lists, 0.1 mm: the rounded
+    float32 array itself (orjson writes numpy arrays natively, about 5× faster than
+    building lists with `hairnet.formats.arrays.to_json`: 0.3 s instead of 1.5 s for 30K
+    strands on 2 busy cores)."""
+    from hairnet.formats.arrays import JSON_DECIMALS
 
-
-def strands_json(strands: np.ndarray):
-    """(n, p, 3) float32 → what `dumps_json` writes as nested lists, 0.1 mm.
-
-    With orjson: the rounded float32 array itself (orjson writes numpy arrays natively,
-    about 5× faster than building lists: 0.3 s instead of 1.5 s for 30K strands on 2 busy
-    cores); without: `hairnet.formats.arrays.to_json` lists.
-    """
-    from hairnet.formats.arrays import JSON_DECIMALS, to_json
-
-    try:
-        import orjson  # noqa: F401
-    except ImportError:
-        return to_json(strands)
     return np.round(np.asarray(strands, np.float32), JSON_DECIMALS) + np.float32(0.0)
 
 

@@ -126,10 +126,6 @@ class Batcher:
         """Jobs waiting (not yet in a batch)."""
         return len(self._pending)
 
-    @property
-    def running(self) -> bool:
-        return bool(self._consumers) and not self._closing
-
     # ------------------------------------------------------------------ submitting
     def enqueue(self, payloads: Sequence[Any], deadline: float) -> list[asyncio.Future]:
         """Queue payloads as one unit (all or none); returns their futures.

@@ -49,17 +49,6 @@ class StrandOutput:
     timings: dict[str, float] = field(default_factory=dict)
     batch_size: int = 1
 
-    @property
-    def offsets(self) -> np.ndarray:
-        """(n, 100, 3) float32 metres from the root, gathered."""
-        pos = self.positions[:, self.cells]  # (300, n)
-        return np.ascontiguousarray(pos.reshape(POINTS, 3, -1).transpose(2, 0, 1))
-
-    @property
-    def curvatures(self) -> np.ndarray:
-        """(n, 100) float32 metres, gathered."""
-        return np.ascontiguousarray(self.curvature_map[:, self.cells].T)
-
 
 def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
     """Run a batch of jobs through the graphs they need; results in the jobs' order.

@@ -10,8 +10,6 @@ from starlette.types import Scope
 from ..settings import Settings
 from .replies import Refusal
 
-API_PATHS = ("/reconstruct", "/interpolate", "/v1/")
-
 
 def is_api(path: str) -> bool:
     return path in ("/reconstruct", "/interpolate") or path.startswith("/v1/")

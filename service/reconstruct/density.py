@@ -30,14 +30,12 @@ class StrandGrid:
     height, width : grid size H, W (rows are v, back → front; columns are u, −x → +x)
     cells : (n,) int64, row-major flat indices i·W + j of the chosen cells, ascending
     roots : (n, 3) float32, metres, SPEC frame
-    normals : (n, 3) float32, unit
     """
 
     height: int
     width: int
     cells: np.ndarray
     roots: np.ndarray
-    normals: np.ndarray
 
     @property
     def count(self) -> int:
@@ -133,7 +131,7 @@ class GridCache:
             raise ValueError("strands must be at least 1")
         side = grid_side(strands, self.valid_fraction)
         while True:
-            roots, normals, valid = self._grid(side)
+            roots, valid = self._grid(side)
             flat = np.flatnonzero(valid.ravel())
             if len(flat) >= strands:
                 break
@@ -144,14 +142,15 @@ class GridCache:
             width=side,
             cells=pick,
             roots=roots.reshape(-1, 3)[pick].astype(np.float32),
-            normals=normals.reshape(-1, 3)[pick].astype(np.float32),
         )
 
-    def _grid(self, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _grid(self, side: int) -> tuple[np.ndarray, np.ndarray]:
+        """Roots (side, side, 3) and validity (side, side) of a side × side grid."""
         if side == GRID and self.scalp.shape == (GRID, GRID):  # the shipped root table
-            return self.scalp.roots, self.scalp.normals, self.scalp.mask
+            return self.scalp.roots, self.scalp.mask
         uu, vv = cell_centres(side, side)
-        return roots_at(uu, vv, self.bust)
+        roots, _, valid = roots_at(uu, vv, self.bust)
+        return roots, valid
 
 
 def bilinear_matrix(n_out: int, n_in: int) -> np.ndarray:

@@ -24,7 +24,7 @@ def grids():
 @pytest.mark.parametrize("n", [1, 100, 940, 1024, 9000, 30000])
 def test_grid_has_exactly_n_valid_roots(grids, n):
     g = grids(n)
-    assert g.count == n and g.roots.shape == (n, 3) and g.normals.shape == (n, 3)
+    assert g.count == n and g.roots.shape == (n, 3)
     assert len(np.unique(g.cells)) == n and (np.diff(g.cells) > 0).all()
     uu, vv = cell_centres(g.height, g.width)
     roots, _, valid = roots_at(uu.ravel()[g.cells], vv.ravel()[g.cells], BUST)

@@ -10,7 +10,7 @@ from service.reconstruct.density import GridCache, StrandGrid
 
 
 def test_root_uv_is_the_cell_centre():
-    grid = StrandGrid(4, 8, np.array([0, 9, 31]), np.zeros((3, 3)), np.zeros((3, 3)))
+    grid = StrandGrid(4, 8, np.array([0, 9, 31]), np.zeros((3, 3)))
     np.testing.assert_allclose(grid.root_uv(), [[1 / 16, 1 / 8], [3 / 16, 3 / 8], [15 / 16, 7 / 8]])
 
 

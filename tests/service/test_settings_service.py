@@ -19,7 +19,7 @@ def test_environment_prefix(monkeypatch, tmp_path):
     assert s.max_batch == 3
     assert s.api_keys == ["aaaaaaaaaaaaaaaa", "bbbbbbbbbbbbbbbb"]
     assert s.cors_origins == ["https://a.example", "http://localhost:5173"]
-    assert s.graph_dir == tmp_path / "int8"
+    assert s.precision == "int8" and s.model_dir == tmp_path
 
 
 def test_defaults_are_closed():
