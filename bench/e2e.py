@@ -22,6 +22,8 @@ import time
 import httpx
 
 from bench._common import model_dir, orientation_png, pct, photo_jpeg, server_timing, service
+from hairnet.formats import FORMATS
+from hairnet.model_folder import PRECISIONS
 
 STAGES = (
     "preprocess",
@@ -40,8 +42,8 @@ STAGES = (
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=None)
-    p.add_argument("--precision", default="fp32", choices=["fp32", "int8"])
-    p.add_argument("--format", default="data", choices=["npz", "glb", "data", "hair", "usd"])
+    p.add_argument("--precision", default="fp32", choices=PRECISIONS)
+    p.add_argument("--format", default="data", choices=list(FORMATS))
     p.add_argument("-n", type=int, default=20, help="requests per density")
     p.add_argument("--strands", default="1024,9000,30000")
     p.add_argument("--refine", default="true")

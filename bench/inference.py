@@ -29,6 +29,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from anywhere
 
+from hairnet.model_folder import ENCODER, SMALL  # noqa: E402
 from training.export import (  # noqa: E402
     OnnxHairNet,
     export_graphs,
@@ -87,16 +88,16 @@ def main(argv: list[str] | None = None) -> None:
         folder = Path(tmp.name)
         t = time.time()
         export_graphs(model, folder, dynamo=False)
-        (folder / "int8").mkdir()
-        quantize_int8(folder, folder / "int8", model, fallback_images(16), keep_last=True)
+        (folder / SMALL).mkdir()
+        quantize_int8(folder, folder / SMALL, model, fallback_images(16), keep_last=True)
         print(f"(exported fp32 + int8 QDQ to a temporary folder in {time.time() - t:.0f} s)")
 
     backends: dict[str, object] = {}
     if not a.no_torch:
         backends["torch eager"] = None
     backends["ort fp32"] = OnnxHairNet(folder, a.threads)
-    if (folder / "int8" / "encoder.onnx").exists():
-        backends["ort int8"] = OnnxHairNet(folder / "int8", a.threads)
+    if (folder / SMALL / ENCODER.file).exists():
+        backends["ort int8"] = OnnxHairNet(folder / SMALL, a.threads)
     c = model.config.feature_channels
     rows: list[tuple[str, int, dict[str, float]]] = []
 

@@ -19,6 +19,7 @@ from pathlib import Path
 def build(out: Path, int8: bool = True, seed: int = 0) -> Path:
     import torch
 
+    from hairnet.model_folder import META, SMALL, hash_table
     from training import export as ex
     from training.model import HairNet, ModelConfig
 
@@ -29,12 +30,11 @@ def build(out: Path, int8: bool = True, seed: int = 0) -> Path:
         torch.save({"model_args": asdict(model.config), "model": model.state_dict()}, ckpt)
         ex.export(ckpt, out, name="hairnet-paper-random", version="random-0", dynamo=False)
     if int8:  # static QDQ on image-like fakes (the exporter does fp16 without calibration)
-        ex.quantize_int8(out, out / "int8", model, ex.fallback_images(16, seed), True)
-        meta = json.loads((out / "model.json").read_text())
-        for g in ex.GRAPHS:
-            meta["files"][f"int8/{g}"] = ex.sha256(out / "int8" / g)
+        ex.quantize_int8(out, out / SMALL, model, ex.fallback_images(16, seed), True)
+        meta = json.loads((out / META).read_text())
+        meta["files"] = hash_table(out)
         meta["small_variant"] = {"kind": "int8-qdq+fp32-output-convs (random calibration)"}
-        (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+        (out / META).write_text(json.dumps(meta, indent=2) + "\n")
     return out
 
 

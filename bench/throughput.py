@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from bench._common import model_dir, orientation_png, photo_jpeg, service
+from hairnet.model_folder import PRECISIONS
 
 
 def ceilings(
@@ -307,7 +308,7 @@ def main() -> None:
         epilog="\n".join(__doc__.split("\n")[1:]),
     )  # fmt: skip
     p.add_argument("--model", default=None, help="model folder (default: the shipped one)")
-    p.add_argument("--precision", default="fp32", choices=["fp32", "int8"])
+    p.add_argument("--precision", default="fp32", choices=PRECISIONS)
     p.add_argument("--strands", type=int, default=1024, help="strands a request asks for")
     p.add_argument("--format", default="data", help="answer format of the requests")
     p.add_argument("--seconds", type=float, default=4.0, help="length of one window, s")

@@ -27,10 +27,12 @@ print('\n'.join(tomllib.load(open('/tmp/pyproject.toml', 'rb'))['project']['depe
 # models/hairnet-v1 wherever MODEL points
 ARG MODEL=models/hairnet-v1
 COPY . /src
+# (the files every model folder holds: hairnet/model_folder.py's FILES)
 RUN set -e; cd /src; \
     if [ "${MODEL}" != "models/hairnet-v1" ]; then \
         rm -rf models/hairnet-v1; mkdir -p models; mv "${MODEL}" models/hairnet-v1; fi; \
-    for f in encoder.onnx decoder.onnx strand_decoder.onnx model.json bust.json scalp.npz; do \
+    files=$(/opt/venv/bin/python -c "from hairnet.model_folder import FILES; print(*FILES)"); \
+    for f in $files; do \
         test -f "models/hairnet-v1/$f" || { echo "model file ${MODEL}/$f is missing" >&2; \
                                              exit 1; }; done; \
     rm -rf build pyproject.toml; find . -name "__pycache__" -prune -exec rm -rf {} +

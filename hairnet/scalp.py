@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .bust import Bust
-
-GRID = 32
+from .model_folder import GRID
 
 # polar angle (degrees from +y) of the scalp's edge: front hairline, sides, nape
 EDGE_FRONT_DEG = 62.0

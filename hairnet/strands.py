@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-POINTS = 100
+from .model_folder import POINTS
 
 
 def _norm(v: np.ndarray) -> np.ndarray:

@@ -14,8 +14,9 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
+from hairnet.model_folder import ModelLoadError
+
 from . import edge, errors
-from .inference.model import ModelLoadError
 from .metrics import Metrics
 from .middleware.stack import ServiceMiddleware
 from .routers import health, interpolate, metrics, reconstruct

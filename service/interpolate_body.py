@@ -14,7 +14,7 @@ from pydantic import TypeAdapter, ValidationError
 from .admission import Ticket
 from .errors import ServiceError, invalid
 from .flow.offload import in_thread
-from .schemas import FormatName, InterpolateRequest
+from .schemas import FORMAT_NAMES, FormatName, InterpolateRequest
 from .settings import Settings
 from .uploads import check_form
 
@@ -37,7 +37,7 @@ FORM_SCHEMA = {
         "corners": {"type": "string", "description": "JSON [s, t]."},
         "steps": {"type": "integer"},
         "strands": {"type": "integer", "default": 1024},
-        "format": {"type": "string", "enum": ["json", "npz", "glb", "data", "hair", "usd"]},
+        "format": {"type": "string", "enum": list(FORMAT_NAMES)},
         "refine": {"type": "boolean", "default": True},
         "fit": {
             "type": "boolean",

@@ -16,10 +16,12 @@ from typing import Any
 import anyio
 import numpy as np
 
+from hairnet.model_folder import IMAGE_SHAPE
+
 from .admission import Admission
 from .cores import cpu_cores
 from .inference.batching import Batcher
-from .inference.model import IMAGE_SHAPE, HairNetModel
+from .inference.model import HairNetModel
 from .inference.strand_jobs import StrandJob, run_batch
 from .metrics import Metrics
 from .reconstruct import fit, refine

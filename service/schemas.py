@@ -11,7 +11,12 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-FormatName = Literal["json", "npz", "glb", "data", "hair", "usd"]
+from hairnet.formats import FORMATS
+from hairnet.model_folder import PRECISIONS
+
+# `format`: the JSON answer (written by the API itself), or a file of the format registry
+FORMAT_NAMES = ("json", *FORMATS)
+FormatName = Literal[FORMAT_NAMES]
 InputKind = Literal["photo", "orientation"]
 DEFAULT_STRANDS = 1024
 
@@ -51,7 +56,7 @@ class ModelDescription(BaseModel):
 
     name: str
     version: str
-    precision: Literal["fp32", "int8"]
+    precision: Literal[PRECISIONS]
     feature_channels: int = Field(description="C of the strand features (N, C, 32, 32).")
     latent_dim: int = Field(description="Length of the latent code z.")
     points_per_strand: int

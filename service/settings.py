@@ -16,19 +16,14 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from hairnet.model_folder import PRECISIONS
+
 from . import cores
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
 MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers (~0.3 GB at 30K strands)
 _ORIGIN = re.compile(r"^https?://[A-Za-z0-9.\-\[\]:]+(:\d{1,5})?$")
-
-
-def _split_list(value: object) -> object:
-    """Comma-separated environment strings → lists ("" → [])."""
-    if isinstance(value, str):
-        return [v.strip() for v in value.split(",") if v.strip()]
-    return value
 
 
 class Settings(BaseSettings):
@@ -45,7 +40,7 @@ class Settings(BaseSettings):
 
     # ---------------------------------------------------------------- model
     model_dir: Path = Field(DEFAULT_MODEL_DIR, description="Model folder (docs/ARCHITECTURE.md).")
-    precision: Literal["fp32", "int8"] = Field(
+    precision: Literal[PRECISIONS] = Field(
         "fp32", description="Graphs to load: `fp32` (model_dir) or `int8` (model_dir/int8)."
     )
     intra_op_threads: int = Field(
@@ -203,7 +198,10 @@ class Settings(BaseSettings):
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod
     def _lists(cls, value: object) -> object:
-        return _split_list(value)
+        """Comma-separated environment strings → lists ("" → [])."""
+        if isinstance(value, str):
+            return [v.strip() for v in value.split(",") if v.strip()]
+        return value
 
     @field_validator("api_keys")
     @classmethod

@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hairnet.model_folder import ENCODER
+
 from .data import ShardDataset, shard_paths, split_of
 from .losses import HairLoss, collision_loss
 from .synth.styles import CLASSES
@@ -60,8 +62,8 @@ class Predictor:
         if path.is_dir():
             from .export import OnnxHairNet
 
-            if not (path / "encoder.onnx").exists():
-                raise SystemExit(f"{path} is not a model folder (no encoder.onnx)")
+            if not (path / ENCODER.file).exists():
+                raise SystemExit(f"{path} is not a model folder (no {ENCODER.file})")
             self.onnx, self.torch = OnnxHairNet(path, threads), None
         else:
             from .model import HairNet

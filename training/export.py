@@ -1,4 +1,4 @@
-"""Export a trained HairNet to a model folder of three ONNX graphs (docs/ARCHITECTURE.md).
+"""Export a trained HairNet to a model folder of three ONNX graphs (`hairnet.model_folder`).
 
     python -m training.export --checkpoint runs/cpu-half/ckpt-best.pt --out models/cpu-half \
         --calib-data data/synth
@@ -35,12 +35,25 @@ import numpy as np
 import torch
 
 from hairnet.bust import Bust
-from hairnet.checksum import sha256
+from hairnet.model_folder import (
+    BUST,
+    DECODER,
+    ENCODER,
+    GRAPH_FILES,
+    GRID,
+    HASHED,
+    IMAGE_SHAPE,
+    META,
+    POINTS,
+    SCALP,
+    SMALL,
+    STRAND_DECODER,
+    hash_table,
+)
 from hairnet.scalp import grid_scalp
 
-from .model import GRID, INPUT_SIZE, HairNet, ModelConfig
+from .model import HairNet, ModelConfig
 
-GRAPHS = ("encoder.onnx", "decoder.onnx", "strand_decoder.onnx")
 PARITY_TOL = 1e-4
 
 
@@ -55,19 +68,15 @@ def export_graphs(model: HairNet, out: Path, dynamo: bool = True) -> None:
     logging.getLogger("torch.onnx._internal.exporter._registration").setLevel(logging.ERROR)
     cfg = model.config
     model = model.eval().float()
-    parts = [
-        ("encoder.onnx", model.encoder, torch.rand(2, 3, INPUT_SIZE, INPUT_SIZE), ["image"], ["z"]),
-        ("decoder.onnx", model.decoder, torch.rand(2, cfg.z_dim), ["z"], ["features"]),
-        (
-            "strand_decoder.onnx",
-            model.strand_decoder,
-            torch.rand(2, cfg.feature_channels, GRID, GRID),
-            ["features"],
-            ["positions", "curvatures"],
-        ),
-    ]
-    for name, module, example, inputs, outputs in parts:
-        spatial = name == "strand_decoder.onnx"
+    examples = {
+        ENCODER: torch.rand(2, *IMAGE_SHAPE),
+        DECODER: torch.rand(2, cfg.z_dim),
+        STRAND_DECODER: torch.rand(2, cfg.feature_channels, GRID, GRID),
+    }
+    for graph, example in examples.items():
+        module = getattr(model, graph.name)  # the graph's stem is the HairNet attribute
+        name, inputs, outputs = graph.file, list(graph.inputs), list(graph.outputs)
+        spatial = graph is STRAND_DECODER
         if dynamo:
             n = torch.export.Dim("N", min=1, max=4096)
             dims = {0: n}
@@ -101,19 +110,20 @@ class OnnxHairNet:
 
     def __init__(self, folder: str | Path, threads: int = 2):
         folder = Path(folder)
-        self.encoder = session(folder / "encoder.onnx", threads)
-        self.decoder = session(folder / "decoder.onnx", threads)
-        self.strand_decoder = session(folder / "strand_decoder.onnx", threads)
+        self.encoder = session(folder / ENCODER.file, threads)
+        self.decoder = session(folder / DECODER.file, threads)
+        self.strand_decoder = session(folder / STRAND_DECODER.file, threads)
 
     def features(self, image: np.ndarray) -> np.ndarray:
         """image (N, 3, 256, 256) float32 → features (N, C, 32, 32)."""
-        (z,) = self.encoder.run(None, {"image": image})
-        (features,) = self.decoder.run(None, {"z": z})
+        (z,) = self.encoder.run(None, {ENCODER.input: image})
+        (features,) = self.decoder.run(None, {DECODER.input: z})
         return features
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """image (N, 3, 256, 256) → positions (N, 300, 32, 32), curvatures (N, 100, 32, 32)."""
-        positions, curvatures = self.strand_decoder.run(None, {"features": self.features(image)})
+        feed = {STRAND_DECODER.input: self.features(image)}
+        positions, curvatures = self.strand_decoder.run(None, feed)
         return positions, curvatures
 
 
@@ -137,8 +147,9 @@ def fallback_images(n: int, seed: int = 0) -> np.ndarray:
     from hairnet.orientation import encode
 
     rng = np.random.default_rng(seed)
-    yy, xx = np.mgrid[0:INPUT_SIZE, 0:INPUT_SIZE] / INPUT_SIZE
-    out = np.empty((n, 3, INPUT_SIZE, INPUT_SIZE), np.float32)
+    side = IMAGE_SHAPE[-1]
+    yy, xx = np.mgrid[0:side, 0:side] / side
+    out = np.empty((n, *IMAGE_SHAPE), np.float32)
     for i in range(n):
         cx, cy, r = rng.uniform(0.4, 0.6), rng.uniform(0.3, 0.5), rng.uniform(0.15, 0.3)
         body = (xx - 0.5) ** 2 + (yy - 0.8) ** 2 < 0.12
@@ -164,9 +175,9 @@ def quantize_int8(src: Path, dst: Path, model: HairNet, images: np.ndarray, keep
         z = model.encoder(torch.from_numpy(images)).numpy()
         features = model.decoder(torch.from_numpy(z)).numpy()
     feeds = {
-        "encoder.onnx": ("image", images),
-        "decoder.onnx": ("z", z),
-        "strand_decoder.onnx": ("features", features),
+        ENCODER.file: (ENCODER.input, images),
+        DECODER.file: (DECODER.input, z),
+        STRAND_DECODER.file: (STRAND_DECODER.input, features),
     }
 
     class Reader(CalibrationDataReader):
@@ -177,11 +188,11 @@ def quantize_int8(src: Path, dst: Path, model: HairNet, images: np.ndarray, keep
             return next(self.items, None)
 
     with tempfile.TemporaryDirectory() as tmp:
-        for graph in GRAPHS:
+        for graph in GRAPH_FILES:
             pre = Path(tmp) / graph
             quant_pre_process(str(src / graph), str(pre), skip_symbolic_shape=False)
             exclude = []
-            if keep_last and graph == "strand_decoder.onnx":
+            if keep_last and graph == STRAND_DECODER.file:
                 exclude = last_conv_nodes(pre)
             quantize_static(
                 str(pre), str(dst / graph), Reader(*feeds[graph]),
@@ -205,7 +216,7 @@ def convert_fp16(src: Path, dst: Path) -> None:
     import onnx
     from onnxruntime.transformers.float16 import convert_float_to_float16
 
-    for graph in GRAPHS:
+    for graph in GRAPH_FILES:
         m = convert_float_to_float16(onnx.load(str(src / graph)), keep_io_types=True)
         onnx.save(m, str(dst / graph))
 
@@ -228,9 +239,9 @@ def parity(model: HairNet, folder: Path, images: np.ndarray) -> dict[str, float]
     """Max abs difference of each graph (fed the PyTorch input) and end to end."""
     ref = torch_outputs(model, images)
     net = OnnxHairNet(folder)
-    (z,) = net.encoder.run(None, {"image": images})
-    (features,) = net.decoder.run(None, {"z": ref["z"]})
-    positions, curvatures = net.strand_decoder.run(None, {"features": ref["features"]})
+    (z,) = net.encoder.run(None, {ENCODER.input: images})
+    (features,) = net.decoder.run(None, {DECODER.input: ref["z"]})
+    positions, curvatures = net.strand_decoder.run(None, {STRAND_DECODER.input: ref["features"]})
     e2e_pos, e2e_curv = net(images)
     return {
         "encoder_z": float(np.abs(z - ref["z"]).max()),
@@ -282,8 +293,8 @@ def export(
     t0 = time.time()
     export_graphs(model, out, dynamo)
     bust = Bust()
-    bust.save(out / "bust.json")
-    grid_scalp(bust=bust).save(out / "scalp.npz")
+    bust.save(out / BUST)
+    grid_scalp(bust=bust).save(out / SCALP)
     print(f"exported 3 graphs in {time.time() - t0:.1f} s", file=sys.stderr)
 
     # fp32 parity: dataset images when there are any, else image-like fakes, plus N=1
@@ -297,7 +308,7 @@ def export(
     if worst > PARITY_TOL:
         raise SystemExit(f"ONNX parity failed: {worst:.2e} > {PARITY_TOL:.0e}")
 
-    small = out / "int8"
+    small = out / SMALL
     if small.exists():
         shutil.rmtree(small)
     small.mkdir()
@@ -310,7 +321,6 @@ def export(
     small_err = {"kind": kind, **small_error(model, small, check)}
     print(f"small variant ({kind}): {small_err}", file=sys.stderr)
 
-    files = [*GRAPHS, "bust.json", "scalp.npz", *(f"int8/{g}" for g in GRAPHS)]
     cfg = ckpt.get("config", {})
     info = {
         "name": name or out.name,
@@ -321,13 +331,13 @@ def export(
         "z_dim": model.config.z_dim,
         "grid": GRID,
         "params": model.num_params(),
-        "inputs": {"image": ["N", 3, INPUT_SIZE, INPUT_SIZE]},
+        "inputs": {ENCODER.input: ["N", *IMAGE_SHAPE]},
         "outputs": {
-            "positions": "offsets from the roots, metres, channel 3·i + k",
-            "curvatures": "SPEC §3, metres",
+            STRAND_DECODER.outputs[0]: "offsets from the roots, metres, channel 3·i + k",
+            STRAND_DECODER.outputs[1]: "SPEC §3, metres",
         },
-        "files": {f: sha256(out / f) for f in files},
-        "sizes_bytes": {f: (out / f).stat().st_size for f in files},
+        "files": hash_table(out),
+        "sizes_bytes": {f: (out / f).stat().st_size for f in HASHED},
         "training": {
             "checkpoint": str(checkpoint),
             "step": ckpt.get("step"),
@@ -348,16 +358,16 @@ def export(
     info["training"]["total_images_seen"] = (ckpt.get("images_seen") or 0) + sum(
         c.get("images_seen") or 0 for c in chain
     )
-    (out / "model.json").write_text(json.dumps(info, indent=2) + "\n")
+    (out / META).write_text(json.dumps(info, indent=2) + "\n")
     return info
 
 
 def lineage(init: str | None) -> list[dict]:
     """The training chunks behind the model folder a run was initialised from (`--init`),
     oldest first: every chunk's steps, images and seconds, so the total is known."""
-    if not init or not (Path(init) / "model.json").exists():
+    if not init or not (Path(init) / META).exists():
         return []
-    prev = json.loads((Path(init) / "model.json").read_text())
+    prev = json.loads((Path(init) / META).read_text())
     t = prev.get("training", {})
     chunk = {
         "name": prev.get("name"),
@@ -376,8 +386,9 @@ def strand_decoder_hw(model: HairNet, folder: Path, hw: int) -> float:
     x = torch.rand(1, model.config.feature_channels, hw, hw)
     with torch.no_grad():
         ref, _ = model.strand_decoder(x)
-    (positions, _) = session(folder / "strand_decoder.onnx").run(None, {"features": x.numpy()})
-    assert positions.shape == (1, 300, hw, hw), positions.shape
+    feed = {STRAND_DECODER.input: x.numpy()}
+    (positions, _) = session(folder / STRAND_DECODER.file).run(None, feed)
+    assert positions.shape == (1, 3 * POINTS, hw, hw), positions.shape
     return float(np.abs(positions - ref.numpy()).max())
 
 

@@ -28,9 +28,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-INPUT_SIZE = 256  # every encoder takes (N, 3, 256, 256): SPEC §5, ARCHITECTURE ONNX contract
-GRID = 32  # the decoder's output grid, the scalp grid of SPEC §2
-POINTS = 100  # points per strand, SPEC §3
+# the encoder's input side, the decoder's output grid, points per strand: the model-folder
+# contract's (hairnet/model_folder.py), which the exported graphs must keep
+from hairnet.model_folder import GRID, INPUT_SIZE, POINTS
 
 
 @dataclass

@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .model import HairNet, ModelConfig
+from hairnet.model_folder import GRAPHS, META
 
-PARTS = ("encoder", "decoder", "strand_decoder")  # graph file stem = HairNet attribute
+from .model import HairNet, ModelConfig
 
 
 def model_config(folder: str | Path) -> ModelConfig:
     """The network configuration a model folder was exported with (its model.json)."""
-    meta = json.loads((Path(folder) / "model.json").read_text())
+    meta = json.loads((Path(folder) / META).read_text())
     return ModelConfig(**meta["config"])
 
 
@@ -43,14 +43,14 @@ def onnx_state_dict(folder: str | Path) -> dict[str, torch.Tensor]:
     from onnx import numpy_helper
 
     state: dict[str, torch.Tensor] = {}
-    for part in PARTS:
-        graph = onnx.load(str(Path(folder) / f"{part}.onnx")).graph
+    for part in GRAPHS:  # a graph's file stem is its HairNet attribute
+        graph = onnx.load(str(Path(folder) / part.file)).graph
         transposed = _transposed_gemm_weights(graph)
         for init in graph.initializer:
             array = numpy_helper.to_array(init)
             if init.name in transposed:
                 array = array.T
-            state[f"{part}.{init.name}"] = torch.from_numpy(np.array(array, np.float32))
+            state[f"{part.name}.{init.name}"] = torch.from_numpy(np.array(array, np.float32))
     return state
 
 

@@ -7,8 +7,7 @@ import base64
 import numpy as np
 
 from hairnet.camera import View
-
-from ..inference.model import POINTS
+from hairnet.model_folder import POINTS
 
 
 def summary(version: str, count: int, height: int, width: int, ms: dict[str, float]) -> dict:

@@ -8,17 +8,16 @@ import zipfile
 import numpy as np
 from fastapi import Response
 
+from hairnet.formats import FORMATS
+
 from ..admission import Ticket
 from ..reconstruct.density import StrandGrid
 from ..runtime import Runtime
 
+# the OpenAPI content of a file answer: every format's media type, and ZIPs of frames
 BINARY_CONTENT = {
-    "application/x-npz": {"schema": {"type": "string", "format": "binary"}},
-    "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
-    "application/octet-stream": {
-        "schema": {"type": "string", "format": "binary"},
-    },
-    "application/zip": {"schema": {"type": "string", "format": "binary"}},
+    media_type: {"schema": {"type": "string", "format": "binary"}}
+    for media_type in dict.fromkeys([*(f.media_type for f in FORMATS.values()), "application/zip"])
 }
 
 

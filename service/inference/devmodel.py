@@ -1,4 +1,5 @@
-"""A tiny stand-in model folder with the contracted graph names, I/O and shapes.
+"""A tiny stand-in model folder with the contracted graph names, I/O and shapes
+(`hairnet.model_folder`).
 
 For tests and local development before (or without) the trained `models/hairnet-v1`:
 
@@ -15,7 +16,8 @@ inputs, so different images give different latents and strands:
 - strand decoder: two 1×1 convolutions; strands leave the root along its normal (5 cm)
   and fall (0.35 m, mostly −y); the curvature head is a ReLU.
 
-`int8/` holds copies of the fp32 graphs, so that `HAIRNET_PRECISION=int8` loads too.
+`int8/` (every precision's folder) holds copies of the fp32 graphs, so that
+`HAIRNET_PRECISION=int8` loads too.
 """
 
 from __future__ import annotations
@@ -28,9 +30,20 @@ from pathlib import Path
 import numpy as np
 
 from hairnet.bust import Bust
+from hairnet.model_folder import (
+    BUST,
+    DECODER,
+    ENCODER,
+    GRAPH_PREFIXES,
+    GRID,
+    IMAGE_SHAPE,
+    META,
+    POINTS,
+    SCALP,
+    STRAND_DECODER,
+    hash_table,
+)
 from hairnet.scalp import grid_scalp
-
-from .model import POINTS, sha256
 
 OPSET = 17
 
@@ -41,6 +54,8 @@ def _graphs(channels: int, seed: int):
 
     rng = np.random.default_rng(seed)
     f32 = TensorProto.FLOAT
+    image, z, features = ENCODER.input, DECODER.input, STRAND_DECODER.input
+    positions, curvatures = STRAND_DECODER.outputs
 
     def init(name: str, array: np.ndarray):
         return numpy_helper.from_array(np.asarray(array), name)
@@ -56,14 +71,14 @@ def _graphs(channels: int, seed: int):
     enc = model(
         [
             helper.make_node(
-                "AveragePool", ["image"], ["pooled"], kernel_shape=[32, 32], strides=[32, 32]
+                "AveragePool", [image], ["pooled"], kernel_shape=[32, 32], strides=[32, 32]
             ),
             helper.make_node("Reshape", ["pooled", "flat_shape"], ["flat"]),
             helper.make_node("Gemm", ["flat", "enc_w", "enc_b"], ["pre"]),
-            helper.make_node("Tanh", ["pre"], ["z"]),
+            helper.make_node("Tanh", ["pre"], [z]),
         ],
-        [helper.make_tensor_value_info("image", f32, ["N", 3, 256, 256])],
-        [helper.make_tensor_value_info("z", f32, ["N", 512])],
+        [helper.make_tensor_value_info(image, f32, ["N", *IMAGE_SHAPE])],
+        [helper.make_tensor_value_info(z, f32, ["N", 512])],
         [
             init("flat_shape", np.array([-1, 192], np.int64)),
             init("enc_w", rng.normal(0, 0.15, (192, 512)).astype(np.float32)),
@@ -74,7 +89,7 @@ def _graphs(channels: int, seed: int):
 
     # decoder: z (N,512) → features (N,C,32,32)
     c = channels
-    yy, xx = np.meshgrid(np.linspace(-1, 1, 32), np.linspace(-1, 1, 32), indexing="ij")
+    yy, xx = np.meshgrid(np.linspace(-1, 1, GRID), np.linspace(-1, 1, GRID), indexing="ij")
     freq = rng.uniform(0.5, 2.0, (c, 2))
     pattern = 0.3 * np.sin(np.pi * (freq[:, :1, None] * yy + freq[:, 1:, None] * xx))
     pattern[:3] = 0.9 * grid_scalp().normals.transpose(2, 0, 1)  # channels 0–2: root normal
@@ -82,19 +97,19 @@ def _graphs(channels: int, seed: int):
     w_dec[:, :3] *= 0.1  # keep the normal channels mostly z-independent
     dec = model(
         [
-            helper.make_node("Gemm", ["z", "dec_w", "dec_b"], ["small"]),
+            helper.make_node("Gemm", [z, "dec_w", "dec_b"], ["small"]),
             helper.make_node("Reshape", ["small", "grid_shape"], ["grid4"]),
             helper.make_node("Resize", ["grid4", "", "scales"], ["grid32"], mode="linear"),
             helper.make_node("Add", ["grid32", "pattern"], ["sum"]),
-            helper.make_node("Tanh", ["sum"], ["features"]),
+            helper.make_node("Tanh", ["sum"], [features]),
         ],
-        [helper.make_tensor_value_info("z", f32, ["N", 512])],
-        [helper.make_tensor_value_info("features", f32, ["N", c, 32, 32])],
+        [helper.make_tensor_value_info(z, f32, ["N", 512])],
+        [helper.make_tensor_value_info(features, f32, ["N", c, GRID, GRID])],
         [
             init("dec_w", w_dec.reshape(512, c * 16).astype(np.float32)),
             init("dec_b", np.zeros(c * 16, np.float32)),
             init("grid_shape", np.array([-1, c, 4, 4], np.int64)),
-            init("scales", np.array([1, 1, 8, 8], np.float32)),
+            init("scales", np.array([1, 1, GRID // 4, GRID // 4], np.float32)),
             init("pattern", pattern[None].astype(np.float32)),
         ],
         "decoder",
@@ -117,14 +132,14 @@ def _graphs(channels: int, seed: int):
     b_curv[[0, -1]] = -1.0  # SPEC §3: curvature 0 at both ends
     sd = model(
         [
-            helper.make_node("Conv", ["features", "pos_w", "pos_b"], ["positions"]),
-            helper.make_node("Conv", ["features", "curv_w", "curv_b"], ["curv_pre"]),
-            helper.make_node("Relu", ["curv_pre"], ["curvatures"]),
+            helper.make_node("Conv", [features, "pos_w", "pos_b"], [positions]),
+            helper.make_node("Conv", [features, "curv_w", "curv_b"], ["curv_pre"]),
+            helper.make_node("Relu", ["curv_pre"], [curvatures]),
         ],
-        [helper.make_tensor_value_info("features", f32, ["N", c, "H", "W"])],
+        [helper.make_tensor_value_info(features, f32, ["N", c, "H", "W"])],
         [
-            helper.make_tensor_value_info("positions", f32, ["N", 3 * POINTS, "H", "W"]),
-            helper.make_tensor_value_info("curvatures", f32, ["N", POINTS, "H", "W"]),
+            helper.make_tensor_value_info(positions, f32, ["N", 3 * POINTS, "H", "W"]),
+            helper.make_tensor_value_info(curvatures, f32, ["N", POINTS, "H", "W"]),
         ],
         [
             init("pos_w", w_pos),
@@ -134,7 +149,7 @@ def _graphs(channels: int, seed: int):
         ],
         "strand_decoder",
     )
-    return {"encoder.onnx": enc, "decoder.onnx": dec, "strand_decoder.onnx": sd}
+    return {ENCODER.file: enc, DECODER.file: dec, STRAND_DECODER.file: sd}
 
 
 def build_dev_model(
@@ -149,24 +164,22 @@ def build_dev_model(
     import onnx
 
     root = Path(out)
-    (root / "int8").mkdir(parents=True, exist_ok=True)
+    for prefix in GRAPH_PREFIXES.values():  # the folder itself, int8/
+        (root / prefix).mkdir(parents=True, exist_ok=True)
     for name, m in _graphs(channels, seed).items():
         onnx.save(m, root / name)
-        shutil.copyfile(root / name, root / "int8" / name)
-    Bust().save(root / "bust.json")
-    grid_scalp().save(root / "scalp.npz")
-    files = ["encoder.onnx", "decoder.onnx", "strand_decoder.onnx"]
-    hashes = {f: sha256(root / f) for f in files}
-    hashes |= {f"int8/{f}": sha256(root / "int8" / f) for f in files}
-    hashes |= {f: sha256(root / f) for f in ("bust.json", "scalp.npz")}
+        for prefix in filter(None, GRAPH_PREFIXES.values()):
+            shutil.copyfile(root / name, root / prefix / name)
+    Bust().save(root / BUST)
+    grid_scalp().save(root / SCALP)
     meta = {
         "name": "hairnet-dev",
         "version": version,
         "config": {"dev": True, "feature_channels": channels, "z_dim": 512},
         "feature_channels": channels,
-        "files": hashes,
+        "files": hash_table(root),
     }
-    (root / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+    (root / META).write_text(json.dumps(meta, indent=2) + "\n")
     return root
 
 

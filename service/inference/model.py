@@ -1,6 +1,6 @@
 """The three HairNet graphs as onnxruntime sessions, plus the data shipped beside them.
 
-A model folder (docs/ARCHITECTURE.md) holds `encoder.onnx`, `decoder.onnx`,
+A model folder (its contract: `hairnet.model_folder`) holds `encoder.onnx`, `decoder.onnx`,
 `strand_decoder.onnx`, `model.json`, `bust.json`, `scalp.npz`, and an `int8/` variant of the
 three graphs. `HairNetModel.load` checks every file it needs (present, matching the hash
 in `model.json` where one is given, loadable, with the contracted input and output names)
@@ -23,7 +23,6 @@ whether another one is running).
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 from collections.abc import Iterator
@@ -34,23 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from hairnet import model_folder as contract
 from hairnet.bust import Bust
-from hairnet.checksum import sha256
+from hairnet.model_folder import ModelLoadError
 from hairnet.scalp import Scalp
 
-GRAPHS = {
-    # file: (inputs, outputs), ARCHITECTURE.md
-    "encoder.onnx": (("image",), ("z",)),
-    "decoder.onnx": (("z",), ("features",)),
-    "strand_decoder.onnx": (("features",), ("positions", "curvatures")),
-}
-IMAGE_SHAPE = (3, 256, 256)
-POINTS = 100
 WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
-
-
-class ModelLoadError(RuntimeError):
-    """A model file is missing, corrupt or does not fit the contract; the message names it."""
 
 
 @dataclass(frozen=True)
@@ -68,20 +56,6 @@ class ModelInfo:
     config: dict[str, Any]
     hashes: dict[str, str]
     directory: str
-
-
-def _expected_hashes(meta: dict[str, Any]) -> dict[str, str]:
-    """File → sha256 from model.json's `files` (or `hashes`) table; values may be
-    "hex", "sha256:hex" or {"sha256": "hex"}."""
-    table = meta.get("files", meta.get("hashes", {})) or {}
-    out = {}
-    if isinstance(table, dict):
-        for name, value in table.items():
-            if isinstance(value, dict):
-                value = value.get("sha256")
-            if isinstance(value, str):
-                out[name] = value.removeprefix("sha256:").lower()
-    return out
 
 
 def _session_options(intra_op_threads: int, inter_op_threads: int):
@@ -137,23 +111,23 @@ class HairNetModel:
         root = Path(model_dir)
         if not root.is_dir():
             raise ModelLoadError(f"model folder {root} does not exist")
-        meta_path = root / "model.json"
-        meta = _read_json(meta_path)
-        expected = _expected_hashes(meta)
-        graph_dir = root / "int8" if precision == "int8" else root
-        prefix = "int8/" if precision == "int8" else ""
+        meta_path = root / contract.META
+        meta = contract.read_json(meta_path)
+        expected = contract.expected_hashes(meta)
+        prefix = contract.graph_prefix(precision)
+        graph_dir = root / prefix
 
         hashes: dict[str, str] = {}
-        for name in ("bust.json", "scalp.npz"):
-            hashes[name] = _check_file(root / name, expected.get(name))
+        for name in contract.GEOMETRY:
+            hashes[name] = contract.check_file(root / name, expected.get(name))
         try:
-            bust = Bust.load(root / "bust.json")
+            bust = Bust.load(root / contract.BUST)
         except (ValueError, KeyError, TypeError) as e:
-            raise ModelLoadError(f"model file {root / 'bust.json'} is not a bust: {e}") from e
+            raise ModelLoadError(f"model file {root / contract.BUST} is not a bust: {e}") from e
         try:
-            scalp = Scalp.load(root / "scalp.npz")
+            scalp = Scalp.load(root / contract.SCALP)
         except Exception as e:  # zipfile/pickle/key errors all mean the same here
-            raise ModelLoadError(f"model file {root / 'scalp.npz'} is not a scalp: {e}") from e
+            raise ModelLoadError(f"model file {root / contract.SCALP} is not a scalp: {e}") from e
 
         def session(path: Path, threads: int):
             try:
@@ -166,21 +140,23 @@ class HairNetModel:
                 raise ModelLoadError(f"model file {path} could not be loaded: {e}") from e
 
         sessions = {}
-        for name, (inputs, outputs) in GRAPHS.items():
-            path = graph_dir / name
-            hashes[prefix + name] = _check_file(path, expected.get(prefix + name))
+        for graph in contract.GRAPHS:
+            path = graph_dir / graph.file
+            hashes[prefix + graph.file] = contract.check_file(
+                path, expected.get(prefix + graph.file)
+            )
             sess = session(path, intra_op_threads)
             got_in = tuple(i.name for i in sess.get_inputs())
             got_out = tuple(o.name for o in sess.get_outputs())
-            if got_in != inputs or got_out != outputs:
+            if got_in != graph.inputs or got_out != graph.outputs:
                 raise ModelLoadError(
                     f"model file {path} has inputs {got_in} and outputs {got_out}; "
-                    f"expected {inputs} → {outputs}"
+                    f"expected {graph.inputs} → {graph.outputs}"
                 )
-            sessions[name.removesuffix(".onnx")] = sess
+            sessions[graph.name] = sess
 
-        latent_dim = _static_dim(sessions["encoder"].get_outputs()[0].shape, 1, 512)
-        channels = _static_dim(sessions["decoder"].get_outputs()[0].shape, 1, None)
+        latent_dim = _static_dim(sessions[contract.ENCODER.name].get_outputs()[0].shape, 1, 512)
+        channels = _static_dim(sessions[contract.DECODER.name].get_outputs()[0].shape, 1, None)
         cfg = meta.get("config", {}) if isinstance(meta.get("config"), dict) else {}
         channels = int(meta.get("feature_channels", cfg.get("feature_channels", channels or 0)))
         if channels <= 0:
@@ -197,10 +173,7 @@ class HairNetModel:
         )
         wide = None
         if wide_threads > intra_op_threads:
-            wide = {
-                name.removesuffix(".onnx"): session(graph_dir / name, wide_threads)
-                for name in GRAPHS
-            }
+            wide = {g.name: session(graph_dir / g.file, wide_threads) for g in contract.GRAPHS}
         model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions, wide=wide)
         model._check_shapes(meta_path)
         return model
@@ -208,17 +181,12 @@ class HairNetModel:
     def _check_shapes(self, meta_path: Path) -> None:
         """One tiny run through the three graphs: shapes must match the contract."""
         try:
-            z = self.encode(np.zeros((1, *IMAGE_SHAPE), np.float32))
+            z = self.encode(np.zeros((1, *contract.IMAGE_SHAPE), np.float32))
             f = self.decode(z)
             p, c = self.strand_decode(f[:, :, :2, :3])
         except Exception as e:
             raise ModelLoadError(f"model in {self.info.directory} fails a test run: {e}") from e
-        want = {
-            "z": (1, self.info.latent_dim),
-            "features": (1, self.info.feature_channels, 32, 32),
-            "positions": (1, 3 * POINTS, 2, 3),
-            "curvatures": (1, POINTS, 2, 3),
-        }
+        want = contract.output_shapes(1, self.info.latent_dim, self.info.feature_channels, 2, 3)
         for key, arr in zip(want, (z, f, p, c), strict=True):
             if arr.shape != want[key]:
                 raise ModelLoadError(
@@ -231,7 +199,9 @@ class HairNetModel:
         strand decode over WIDE_CELLS cells (it sizes the wide session's memory arena)."""
         side = math.isqrt(WIDE_CELLS) + 1
         for wide in (False, True) if self.wide else (False,):
-            f = self.decode(self.encode(np.zeros((1, *IMAGE_SHAPE), np.float32), wide), wide)
+            f = self.decode(
+                self.encode(np.zeros((1, *contract.IMAGE_SHAPE), np.float32), wide), wide
+            )
             self.strand_decode(f, wide)
         self.strand_decode(np.zeros((1, self.info.feature_channels, side, side), np.float32))
 
@@ -254,11 +224,13 @@ class HairNetModel:
 
     def encode(self, images: np.ndarray, wide: bool = False) -> np.ndarray:
         """images : (N, 3, 256, 256) float32 in [0, 1] → z : (N, 512) float32 in [-1, 1]."""
-        return self._session("encoder", wide).run(None, {"image": images})[0]
+        return self._session(contract.ENCODER.name, wide).run(
+            None, {contract.ENCODER.input: images}
+        )[0]
 
     def decode(self, z: np.ndarray, wide: bool = False) -> np.ndarray:
         """z : (N, 512) float32 → features : (N, C, 32, 32) float32."""
-        return self._session("decoder", wide).run(None, {"z": z})[0]
+        return self._session(contract.DECODER.name, wide).run(None, {contract.DECODER.input: z})[0]
 
     def strand_decode(
         self, features: np.ndarray, wide: bool = False
@@ -266,34 +238,9 @@ class HairNetModel:
         """features : (N, C, H, W) float32 → positions (N, 300, H, W) root-relative metres,
         curvatures (N, 100, H, W) metres (over WIDE_CELLS cells always on `wide`)."""
         n, _, h, w = features.shape
-        session = self._session("strand_decoder", wide or n * h * w > WIDE_CELLS)
-        p, c = session.run(None, {"features": features})
+        session = self._session(contract.STRAND_DECODER.name, wide or n * h * w > WIDE_CELLS)
+        p, c = session.run(None, {contract.STRAND_DECODER.input: features})
         return p, c
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise ModelLoadError(f"model file {path} is missing")
-    try:
-        data = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ModelLoadError(f"model file {path} is not valid JSON: {e}") from e
-    if not isinstance(data, dict):
-        raise ModelLoadError(f"model file {path} must hold a JSON object")
-    return data
-
-
-def _check_file(path: Path, expected: str | None) -> str:
-    """sha256 of a model file; raises when it is missing or its hash differs."""
-    if not path.is_file():
-        raise ModelLoadError(f"model file {path} is missing")
-    digest = sha256(path)
-    if expected and digest != expected:
-        raise ModelLoadError(
-            f"model file {path} is corrupt: sha256 {digest[:12]}… differs from "
-            f"model.json's {expected[:12]}…"
-        )
-    return digest
 
 
 def _static_dim(shape: list, axis: int, default: int | None) -> int | None:

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hairnet.model_folder import POINTS
+
 from ..reconstruct.density import StrandGrid, upsample
-from .model import POINTS, HairNetModel
+from .model import HairNetModel
 
 FEATURE_BUDGET = 32 * 1024 * 1024  # floats of upsampled features per strand-decoder call
 

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairnet.bust import Bust
-from hairnet.scalp import GRID, Scalp, cell_centres, roots_at
+from hairnet.model_folder import GRID
+from hairnet.scalp import Scalp, cell_centres, roots_at
 
 
 @dataclass(frozen=True)

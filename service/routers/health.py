@@ -5,8 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
+from hairnet.model_folder import POINTS
+
 from ..deps import RuntimeDep, SettingsDep
-from ..inference.model import POINTS
 from ..schemas import ERROR_RESPONSES, BatchingInfo, Health, ModelDescription, Readiness
 
 router = APIRouter(tags=["health"])

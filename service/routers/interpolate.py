@@ -14,6 +14,8 @@ import numpy as np
 from fastapi import APIRouter, Request
 from starlette.datastructures import UploadFile
 
+from hairnet.model_folder import POINTS
+
 from .. import interpolate_body
 from ..admission import Ticket
 from ..answers.fields import latent_list, server_timing, summary, timings_ms
@@ -24,7 +26,6 @@ from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..errors import ServiceError, invalid
 from ..flow import deliver, prepare
 from ..flow.offload import in_thread, run_jobs
-from ..inference.model import POINTS
 from ..inference.strand_jobs import StrandJob
 from ..preprocess.errors import PreprocessError
 from ..schemas import ERROR_RESPONSES, InterpolateResponse

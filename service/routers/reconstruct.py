@@ -7,6 +7,8 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
+from hairnet.model_folder import POINTS
+
 from ..answers.debug_images import debug_json
 from ..answers.fields import (
     latent_header,
@@ -22,7 +24,6 @@ from ..answers.strand_files import BINARY_CONTENT, answer_file
 from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..flow import deliver, prepare
 from ..flow.offload import in_thread, run_jobs
-from ..inference.model import POINTS
 from ..inference.strand_jobs import StrandJob
 from ..schemas import DEFAULT_STRANDS, ERROR_RESPONSES, FormatName, InputKind, ReconstructResponse
 from ..uploads import check_strands, parse_view, read_upload, strict_reconstruct_form

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from hairnet.bust import Bust
-from hairnet.scalp import GRID, cell_centres, grid_scalp, mirror_grid, roots_at
+from hairnet.model_folder import GRID
+from hairnet.scalp import cell_centres, grid_scalp, mirror_grid, roots_at
 
 
 def test_scalp_has_about_940_valid_cells_within_the_spec_extents():

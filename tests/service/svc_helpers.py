@@ -9,24 +9,17 @@ from pathlib import Path
 import numpy as np
 
 from hairnet import orientation
+from hairnet.model_folder import FILES
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "models" / "hairnet-v1"
-SHIPPED_FILES = (
-    "encoder.onnx",
-    "decoder.onnx",
-    "strand_decoder.onnx",
-    "model.json",
-    "bust.json",
-    "scalp.npz",
-)
 
 
 def shipped_model() -> Path | None:
     """The model the end-to-end tests run against: $HAIRNET_TEST_MODEL_DIR if set, else
     models/hairnet-v1 when every file of the contract is there."""
     folder = Path(os.environ.get("HAIRNET_TEST_MODEL_DIR") or SHIPPED)
-    if all((folder / f).is_file() for f in SHIPPED_FILES):
+    if all((folder / f).is_file() for f in FILES):
         return folder
     return None
 

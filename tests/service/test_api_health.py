@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from svc_helpers import assert_error, upload
 
+from hairnet.model_folder import GEOMETRY, GRAPH_FILES
+from service.schemas import FORMAT_NAMES
+
 
 def test_healthz(client):
     r = client.get("/healthz")
@@ -26,14 +29,8 @@ def test_model_description(client, dev_model_dir):
     assert info["precision"] == "fp32"
     assert info["latent_dim"] == 512 and info["feature_channels"] == 16
     assert info["points_per_strand"] == 100 and info["max_strands"] == 30000
-    assert info["formats"] == ["json", "npz", "glb", "data", "hair", "usd"]
-    assert set(info["hashes"]) == {
-        "bust.json",
-        "scalp.npz",
-        "encoder.onnx",
-        "decoder.onnx",
-        "strand_decoder.onnx",
-    }
+    assert info["formats"] == list(FORMAT_NAMES)
+    assert set(info["hashes"]) == {*GEOMETRY, *GRAPH_FILES}
     assert all(len(h) == 64 for h in info["hashes"].values())
     assert info["batching"]["max_batch"] == 8
 

@@ -6,19 +6,13 @@ import hashlib
 import json
 from pathlib import Path
 
+from hairnet.model_folder import FILES
+
 MODEL = Path(__file__).resolve().parents[2] / "models" / "hairnet-v1"
 
 
 def test_the_model_ships_with_the_repo():
-    for name in (
-        "encoder.onnx",
-        "decoder.onnx",
-        "strand_decoder.onnx",
-        "model.json",
-        "bust.json",
-        "scalp.npz",
-        "MODEL_CARD.md",
-    ):
+    for name in (*FILES, "MODEL_CARD.md"):
         assert (MODEL / name).is_file(), f"models/hairnet-v1/{name} is missing"
 
 

@@ -8,8 +8,9 @@ import shutil
 import pytest
 from fastapi.testclient import TestClient
 
+from hairnet.model_folder import FILES, ModelLoadError
 from service.app import create_app
-from service.inference.model import HairNetModel, ModelLoadError
+from service.inference.model import HairNetModel
 
 
 @pytest.fixture
@@ -97,10 +98,7 @@ def test_missing_folder(tmp_path):
         HairNetModel.load(tmp_path / "nope")
 
 
-@pytest.mark.parametrize(
-    "name",
-    ["encoder.onnx", "decoder.onnx", "strand_decoder.onnx", "model.json", "bust.json", "scalp.npz"],
-)
+@pytest.mark.parametrize("name", FILES)
 def test_missing_file_is_named(broken, name):
     (broken / name).unlink()
     with pytest.raises(ModelLoadError, match=f"model file {broken / name} is missing"):

@@ -9,8 +9,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from svc_helpers import orientation_image, png_bytes
 
+from service.schemas import FORMAT_NAMES
+
 GOOD_PNG = png_bytes(orientation_image(3))
-FORMATS = ["json", "npz", "glb", "data", "hair", "usd"]
+FORMATS = list(FORMAT_NAMES)
 
 text_or_int = st.one_of(
     st.integers(-10, 400).map(str),

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hairnet.scalp import GRID, grid_scalp
+from hairnet.model_folder import GRID
+from hairnet.scalp import grid_scalp
 from hairnet.strands import curvature, lengths
 from training.synth.dataset import make_hairstyle
 from training.synth.grow import generate

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from training.export import export, sha256
+from hairnet.checksum import sha256
+from hairnet.model_folder import GEOMETRY, GRAPH_FILES, SMALL
+from training.export import export
 from training.losses import HairLoss
 from training.model import HairNet
 from training.train import learning_rate, parse_args, train
@@ -124,11 +126,11 @@ def exported(run, shards, tmp_path_factory):
 
 def test_export_folder(exported):
     folder, info = exported
-    for f in ("encoder.onnx", "decoder.onnx", "strand_decoder.onnx", "bust.json", "scalp.npz"):
+    for f in (*GRAPH_FILES, *GEOMETRY):
         assert (folder / f).exists()
         assert info["files"][f] == sha256(folder / f)
-    for f in ("encoder.onnx", "decoder.onnx", "strand_decoder.onnx"):
-        assert (folder / "int8" / f).exists()
+    for f in GRAPH_FILES:
+        assert (folder / SMALL / f).exists()
     saved = json.loads((folder / "model.json").read_text())
     assert saved["feature_channels"] == 16 and saved["training"]["step"] == 6
     assert max(saved["parity_fp32_max_abs"].values()) <= 1e-4

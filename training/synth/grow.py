@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairnet.bust import Bust
-from hairnet.scalp import GRID, cell_centres, roots_at
-from hairnet.strands import POINTS
+from hairnet.model_folder import GRID, POINTS
+from hairnet.scalp import cell_centres, roots_at
 
 from . import kernels
 from .styles import DRAPE_FRONT, DRAPE_SHOULDER, DRAPE_SPLIT, Style

@@ -19,8 +19,9 @@ import numpy as np
 
 from hairnet.bust import Bust
 from hairnet.formats import usc_data
-from hairnet.scalp import GRID, cell_centres, roots_at
-from hairnet.strands import POINTS, resample
+from hairnet.model_folder import GRID, POINTS
+from hairnet.scalp import cell_centres, roots_at
+from hairnet.strands import resample
 
 from .augment import mirror
 from .dataset import GENERATOR_VERSION, render_sample, scalp_hash, write_shard
