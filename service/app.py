@@ -14,10 +14,11 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
+from hairnet.model_folder import ModelLoadError
+
 from . import edge, errors
-from .inference.model import ModelLoadError
 from .metrics import Metrics
-from .middleware import ServiceMiddleware
+from .middleware.stack import ServiceMiddleware
 from .routers import health, interpolate, metrics, reconstruct
 from .runtime import Runtime
 from .schemas import InterpolateRequest

@@ -16,17 +16,20 @@ from typing import Any
 import anyio
 import numpy as np
 
+from hairnet.model_folder import IMAGE_SHAPE
+
 from .admission import Admission
+from .cores import cpu_cores
 from .inference.batching import Batcher
-from .inference.model import IMAGE_SHAPE, HairNetModel
-from .inference.work import StrandJob, run_batch
+from .inference.model import HairNetModel
+from .inference.strand_jobs import StrandJob, run_batch
 from .metrics import Metrics
 from .reconstruct import fit, refine
 from .reconstruct import view as view_estimate
 from .reconstruct.density import GridCache
 from .reconstruct.refine import RefineParams
 from .schemas import DEFAULT_STRANDS
-from .settings import Settings, cpu_cores
+from .settings import Settings
 
 log = logging.getLogger("hairnet.service")
 

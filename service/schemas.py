@@ -11,10 +11,14 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-FormatName = Literal["json", "npz", "glb", "data", "hair", "usd"]
+from hairnet.formats import FORMATS
+from hairnet.model_folder import PRECISIONS
+
+# `format`: the JSON answer (written by the API itself), or a file of the format registry
+FORMAT_NAMES = ("json", *FORMATS)
+FormatName = Literal[FORMAT_NAMES]
 InputKind = Literal["photo", "orientation"]
 DEFAULT_STRANDS = 1024
-STRANDS_CAP = 30_000  # the paper's densest setting; HAIRNET_MAX_STRANDS may lower it
 
 Point = list[float]
 
@@ -52,7 +56,7 @@ class ModelDescription(BaseModel):
 
     name: str
     version: str
-    precision: Literal["fp32", "int8"]
+    precision: Literal[PRECISIONS]
     feature_channels: int = Field(description="C of the strand features (N, C, 32, 32).")
     latent_dim: int = Field(description="Length of the latent code z.")
     points_per_strand: int

@@ -26,21 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-
-class QueueFull(Exception):
-    """The queue holds `queue_size` jobs; the caller should retry later."""
-
-
-class DeadlineExceeded(Exception):
-    """The job's deadline passed before its result was ready."""
-
-
-class ShuttingDown(Exception):
-    """The batcher is draining and accepts no new jobs."""
-
-
-class BatchFailed(Exception):
-    """The model raised while running the batch this job was in."""
+from .job_errors import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
 
 
 class Observer(Protocol):
@@ -139,10 +125,6 @@ class Batcher:
     def depth(self) -> int:
         """Jobs waiting (not yet in a batch)."""
         return len(self._pending)
-
-    @property
-    def running(self) -> bool:
-        return bool(self._consumers) and not self._closing
 
     # ------------------------------------------------------------------ submitting
     def enqueue(self, payloads: Sequence[Any], deadline: float) -> list[asyncio.Future]:

@@ -8,8 +8,9 @@ import shutil
 import pytest
 from fastapi.testclient import TestClient
 
+from hairnet.model_folder import FILES, ModelLoadError
 from service.app import create_app
-from service.inference.model import HairNetModel, ModelLoadError
+from service.inference.model import HairNetModel
 
 
 @pytest.fixture
@@ -59,7 +60,7 @@ def test_a_batch_alone_runs_on_the_wide_sessions(dev_model_dir):
     picks the wide or the one-thread sessions."""
     import numpy as np
 
-    from service.inference.work import StrandJob, run_batch
+    from service.inference.strand_jobs import StrandJob, run_batch
     from service.reconstruct.density import GridCache
 
     m = HairNetModel.load(dev_model_dir, intra_op_threads=1, wide_threads=2)
@@ -97,10 +98,7 @@ def test_missing_folder(tmp_path):
         HairNetModel.load(tmp_path / "nope")
 
 
-@pytest.mark.parametrize(
-    "name",
-    ["encoder.onnx", "decoder.onnx", "strand_decoder.onnx", "model.json", "bust.json", "scalp.npz"],
-)
+@pytest.mark.parametrize("name", FILES)
 def test_missing_file_is_named(broken, name):
     (broken / name).unlink()
     with pytest.raises(ModelLoadError, match=f"model file {broken / name} is missing"):

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hairnet.model_folder import POINTS
+
 from ..reconstruct.density import StrandGrid, upsample
-from .model import POINTS, HairNetModel
+from .model import HairNetModel
 
 FEATURE_BUDGET = 32 * 1024 * 1024  # floats of upsampled features per strand-decoder call
 
@@ -48,17 +50,6 @@ class StrandOutput:
     cells: np.ndarray | None = None
     timings: dict[str, float] = field(default_factory=dict)
     batch_size: int = 1
-
-    @property
-    def offsets(self) -> np.ndarray:
-        """(n, 100, 3) float32 metres from the root, gathered."""
-        pos = self.positions[:, self.cells]  # (300, n)
-        return np.ascontiguousarray(pos.reshape(POINTS, 3, -1).transpose(2, 0, 1))
-
-    @property
-    def curvatures(self) -> np.ndarray:
-        """(n, 100) float32 metres, gathered."""
-        return np.ascontiguousarray(self.curvature_map[:, self.cells].T)
 
 
 def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
