@@ -72,7 +72,11 @@ def write_fake_shards(
                 (offsets[:, None, ..., 2] + rng.normal(0, 0.02, (n, views, 1, 1, 1)) > -0.02)
                 & (rng.random((n, views, 32, 32, 100)) < 0.8)
             ),
-            "views": rng.uniform(-1, 1, (n, views, 6)).astype(np.float32),
+            # rx, ry, rz degrees; tx, ty, tz metres: near the SPEC's frontal framing
+            "views": (
+                rng.uniform(-1, 1, (n, views, 6)) * [10, 30, 5, 0.03, 0.03, 0.1]
+                + [0, 0, 0, 0, 0, -0.25]
+            ).astype(np.float32),
             "classes": rng.integers(0, len(CLASSES), n).astype(np.int8),
             "seeds": (seed * 1000 + lo + np.arange(n)).astype(np.int64),
         }

@@ -233,6 +233,23 @@ def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
     assert "beats the average hairstyle" in markdown(result)
 
 
+def test_fit_metrics_both_ways(exported, test_shards):
+    """training.fit_eval: the service's answer with and without fitting, on test shards."""
+    from training.fit_eval import fit_markdown, fit_metrics
+
+    folder, _ = exported
+    r = fit_metrics(str(folder), str(test_shards), max_samples=4)
+    assert r["samples"] == 4 and r["fit_ms"] > 0
+    for mode in ("off", "on"):
+        assert 0.0 <= r[mode]["iou"] <= 1.0
+        deg = r[mode]["orientation_deg"]  # NaN where no pixel is covered by both
+        assert np.isnan(deg) or 0.0 <= deg <= 90.0
+        assert r[mode]["visible_m"] > 0 and r[mode]["invisible_m"] > 0
+    # the fitting did something to the answers it was given
+    assert r["per_sample"]["on"]["visible_m"] != r["per_sample"]["off"]["visible_m"]
+    assert "| silhouette IoU |" in fit_markdown(r)
+
+
 def test_average_hairstyle_is_the_mean_training_offsets(shards):
     from training.data import ShardDataset
     from training.evaluate import AverageHairstyle
