@@ -22,6 +22,9 @@ def _meta(folder: str | None) -> dict:
     return meta
 
 
+HARDWARE = "2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch CPU, shared with other work"
+
+
 def card(
     model: Path,
     eval_dir: Path,
@@ -29,6 +32,7 @@ def card(
     test_data: str | None,
     notes: str = "",
     extra: dict[str, Path] | None = None,
+    hardware: str = HARDWARE,
 ) -> str:
     """The card's Markdown. extra : heading → folder of another evaluation (table2.md, and
     fit.md when `--fit` ran) to add after the main one."""
@@ -95,8 +99,7 @@ def card(
         f"| steps | {tr.get('step')} ({tr.get('images_seen')} images seen) |",
         f"| wall time | {hours:.2f} h of training |",
         f"| started from | {_lineage(info)} |",
-        "| hardware | 2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch 2.13 CPU, shared with "
-        "the data generator |",
+        f"| hardware | {hardware} |",
         f"| best validation position error | {tr.get('best_val_pos_err_m')} (mean distance, m) |",
         "",
         "## Export",
@@ -146,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--notes", help="a Markdown file appended as Notes")
     p.add_argument("--extra-eval", action="append", default=[], metavar="HEADING=DIR",
                    help="another evaluation folder to add under its own heading")  # fmt: skip
+    p.add_argument("--hardware", default=HARDWARE, help="what the training ran on")
     a = p.parse_args(argv)
     notes = Path(a.notes).read_text() if a.notes else ""
     extra = {}
@@ -154,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             p.error(f"--extra-eval wants HEADING=DIR, got {item!r}")
         extra[heading] = Path(folder)
-    text = card(Path(a.model), Path(a.eval), a.train_data, a.test_data, notes, extra)
+    text = card(Path(a.model), Path(a.eval), a.train_data, a.test_data, notes, extra, a.hardware)
     (Path(a.model) / "MODEL_CARD.md").write_text(text)
     print(f"wrote {Path(a.model) / 'MODEL_CARD.md'}")
     return 0
