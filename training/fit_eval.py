@@ -12,6 +12,10 @@ unfitted and once fitted in the sample's own view (`views` of the shard), and:
     visible_m / invisible_m : Table 2's mean position error (metres, absolute points)
         against the ground truth, split by the shard's SPEC §4 visibility.
 
+The ground truth's own strands (at the same 32×32 roots) drawn the same way give the
+reprojection metrics' floor: the input was rendered from the generator's dense strands,
+so even the true guide strands do not reach IoU 1 or 0°.
+
 `fit_metrics(model_dir, data_dir)` returns the means (and per-sample lists);
 `fit_markdown(result)` writes them as a table.
 """
@@ -57,6 +61,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
     samples = samples[:max_samples] if max_samples is not None else samples
     per = {m: {k: [] for k in ("iou", "orientation_deg", "visible_m", "invisible_m")}
            for m in ("off", "on")}  # fmt: skip
+    floor = {"iou": [], "orientation_deg": []}  # the ground truth's own strands, drawn alike
     fit_s = []
     for start in range(0, len(samples), BATCH):
         chunk = samples[start : start + BATCH]
@@ -75,6 +80,9 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
             truth = truth + truth_roots[valid][:, None, :]
             seen = ds.unpack_visibility(h, v).reshape(truth.shape[1], -1).T[valid]
             body = body_depth(view, bust)
+            rep = fit.reprojection(truth, image, view, bust, body)
+            floor["iou"].append(rep["iou"])
+            floor["orientation_deg"].append(rep["orientation_deg"])
             for mode in ("off", "on"):
                 shift = None
                 if mode == "on":
@@ -100,6 +108,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
         "data": str(data_dir),
         "off": means["off"],
         "on": means["on"],
+        "truth": {k: float(np.nanmean(x)) for k, x in floor.items()},
         "per_sample": per,
         "fit_ms": 1000.0 * float(np.mean(fit_s)) if fit_s else 0.0,
     }
@@ -117,13 +126,15 @@ def fit_markdown(result: dict) -> str:
         f"Fitting on {result['samples']} test samples ({result['data']}, model "
         f"{result['model']}); fitting stage {result['fit_ms']:.1f} ms a sample (32×32).",
         "",
-        "| metric | fit off | fit on |",
-        "| --- | ---: | ---: |",
+        "| metric | fit off | fit on | ground truth |",
+        "| --- | ---: | ---: | ---: |",
     ]
+    truth = result.get("truth", {})
     for label, key, fmt in rows:
         scale = 100.0 if key.endswith("_m") else 1.0
         off, on = result["off"][key] * scale, result["on"][key] * scale
-        lines.append(f"| {label} | {fmt.format(off)} | {fmt.format(on)} |")
+        best = fmt.format(truth[key]) if key in truth else "0" if key.endswith("_m") else ""
+        lines.append(f"| {label} | {fmt.format(off)} | {fmt.format(on)} | {best} |")
     return "\n".join(lines) + "\n"
 
 

@@ -39,7 +39,8 @@ the view it was seen from:
 
 5. **Pulled in** (before the blending, on every guide, traced or not): points drawn more
    than `pull_slack` px outside the region on any layer, not hidden by the bust, go to
-   `pull_margin` px inside the nearest hair pixel at their depth (`pull_inside`).
+   `pull_margin` px inside the nearest hair pixel at their depth; outline points more
+   than `pull_slack` px inside the region's edge go out to it (`to_outline`).
 
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
 Its cost is in docs/BENCHMARKS.md (bench/fit.py).
@@ -80,9 +81,10 @@ class FitParams:
     max_extra_steps: int = 200
     max_deviation_deg: float = 25.0
     smooth_sigma: float = 1.5  # points, as refinement smooths (raw steps are noisy)
-    pull_sigma: float = 2.0  # points; < 0: no pull inside the region
+    pull_sigma: float = 5.0  # points; < 0: no step 5 (outline)
     pull_margin: float = 1.5  # pixels
-    pull_slack: int = 2  # pixels
+    pull_slack: float = 2.0  # pixels
+    push_max: float = 10.0  # pixels; 0: the outline is not pushed out
     pull_bust_margin: float = 0.005
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False
@@ -244,67 +246,98 @@ def trace(
     return fitted, traced
 
 
-def nearest_hair(hair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For every pixel the centre of the nearest hair pixel: col, row (S, S) float64
-    (a hair pixel's own centre on the hair); all NaN when there is no hair."""
-    if not hair.any():
-        nan = np.full(hair.shape, np.nan)
-        return nan, nan.copy()
-    _, labels = cv2.distanceTransformWithLabels(
-        (~hair).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every pixel the nearest pixel of `mask`: its centre col, row and the distance
+    to it, (S, S) float64 each (0 on the mask); all NaN / inf when the mask is empty."""
+    if not mask.any():
+        nan = np.full(mask.shape, np.nan)
+        return nan, nan.copy(), np.full(mask.shape, np.inf)
+    dist, labels = cv2.distanceTransformWithLabels(
+        (~mask).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
     )
-    rows, cols = np.nonzero(hair)  # labels number the zero (hair) pixels in raster order
-    return cols[labels - 1] + 0.5, rows[labels - 1] + 0.5
+    rows, cols = np.nonzero(mask)  # labels number the zero (mask) pixels in raster order
+    return cols[labels - 1] + 0.5, rows[labels - 1] + 0.5, dist.astype(np.float64)
 
 
-def pull_inside(
+def _move_at_depth(
+    strands: np.ndarray,
+    v: Seen,
+    cam: np.ndarray,
+    bust: Bust,
+    move: np.ndarray,
+    to_col: np.ndarray,
+    to_row: np.ndarray,
+    params: FitParams,
+) -> np.ndarray:
+    """The points where `move` (m, p) moved to pixel (to_col, to_row) at their own camera
+    depth, forward along their ray where that would put them inside the bust; their
+    neighbours along the strand follow by the move smoothed (σ = `pull_sigma` points)."""
+    half = IMAGE_SIZE / 2
+    d = v.depth
+    c = np.where(move, to_col, v.px[..., 0])
+    r = np.where(move, to_row, v.px[..., 1])
+    xc = (c - half) * d / FOCAL_PX - cam[0, 3]  # fit_kernels._back_project, vectorised
+    yc = -(r - half) * d / FOCAL_PX - cam[1, 3]
+    zc = -d - cam[2, 3]
+    moved = np.ascontiguousarray(np.stack([xc, yc, zc], -1) @ cam[:3, :3], np.float32)
+    # a point moved over the head at its depth would be inside it (and push-out would
+    # throw it back): it comes forward along its ray to lie on the bust instead
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    k.before_bust(moved, move, cam, ell, params.pull_bust_margin)
+    shift = np.where(move[..., None], moved - strands, 0.0).astype(np.float32)
+    shift = np.where(move[..., None], shift, smooth(shift, params.pull_sigma))
+    shift[:, 0] = 0.0
+    return strands + shift
+
+
+def _toward(px: np.ndarray, col: np.ndarray, row: np.ndarray, extra: float):
+    """Pixel targets `extra` px past (col, row) on the line from the points px (..., 2)."""
+    gc, gr = col - px[..., 0], row - px[..., 1]
+    on = 1.0 + extra / np.maximum(np.hypot(gc, gr), 1e-9)
+    return px[..., 0] + on * gc, px[..., 1] + on * gr
+
+
+def to_outline(
     strands: np.ndarray, hair: np.ndarray, view: View, bust: Bust, params: FitParams
 ) -> np.ndarray:
-    """Step 5: every point but the root that is drawn outside the hair region (and not
-    hidden by the bust; hair over it does not matter: the outline is all layers') is
-    moved, at its own depth, `pull_margin` px past the nearest hair pixel (forward along its
-    ray where that would put it inside the bust); its neighbours along the strand follow
-    by the move smoothed (σ = `pull_sigma` points), so the outline bends the strand.
+    """Step 5: the answer's outline onto the region's (see the module).
+
+    Pulled in: every point but the root drawn more than `pull_slack` px outside the hair
+    region, on any layer (the outline is all layers'), not hidden by the bust, goes to
+    `pull_margin` px inside the nearest hair pixel. Pushed out: a visible point on the
+    answer's own outline that lies more than `pull_slack` (and at most `push_max`) px
+    inside the region's edge goes to `pull_margin` px short of it.
 
     strands : (m, p, 3) float32 metres; hair : (S, S) bool
     returns : (m, p, 3) float32
     """
     cam = camera_matrix(view)
-    half = IMAGE_SIZE / 2
-    # every layer counts: hair drawn outside the region is wrong whatever lies over it
     v = seen_in(strands, cam, bust, params.tolerance, params.tolerance, hair_hides=False)
-    px, d = v.px, v.depth
-    col = np.clip(px[..., 0].astype(np.int64), 0, IMAGE_SIZE - 1)
-    row = np.clip(px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
-    # more than `pull_slack` px out: the outline of a render is not exact to the pixel
-    slack = 2 * int(params.pull_slack) + 1
-    near = cv2.dilate(hair.astype(np.uint8), np.ones((slack, slack), np.uint8)) > 0
-    out_side = v.visible & ~near[row, col]
-    out_side[:, 0] = False
-    if not out_side.any():
+    col = np.clip(v.px[..., 0].astype(np.int64), 0, IMAGE_SIZE - 1)
+    row = np.clip(v.px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
+    hc, hr, out_dist = nearest_pixel(hair)
+    pull = v.visible & (out_dist[row, col] > params.pull_slack)
+    to_c, to_r = _toward(v.px, hc[row, col], hr[row, col], params.pull_margin)
+    push = np.zeros_like(pull)
+    if params.push_max > 0:
+        zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)  # v's stays empty: bust-only
+        scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+        k.rasterise(v.px, v.depth, 1.0, zbuf, scratch, scratch.copy())
+        drawn = cv2.morphologyEx(
+            np.isfinite(zbuf).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)
+        )
+        rim = (drawn > 0) & (cv2.erode(drawn, np.ones((3, 3), np.uint8)) == 0)
+        ec, er, in_dist = nearest_pixel(~hair)
+        depth_in = in_dist[row, col]
+        push = v.visible & rim[row, col] & (depth_in > params.pull_slack)
+        push &= depth_in <= params.push_max
+        pc, pr = _toward(v.px, ec[row, col], er[row, col], -params.pull_margin)
+        to_c, to_r = np.where(push, pc, to_c), np.where(push, pr, to_r)
+    move = pull | push
+    move[:, 0] = False
+    if not move.any():
         return strands
-    near_c, near_r = nearest_hair(hair)
-    # onto the nearest hair pixel, and `pull_margin` px on into the region, so that the
-    # smoothing of the move below and the strand's width still leave it inside
-    gc, gr = near_c[row, col] - px[..., 0], near_r[row, col] - px[..., 1]
-    reach = np.hypot(gc, gr)
-    on = 1.0 + params.pull_margin / np.maximum(reach, 1e-9)
-    target_c = np.where(out_side, px[..., 0] + on * gc, px[..., 0])
-    target_r = np.where(out_side, px[..., 1] + on * gr, px[..., 1])
-    # the same camera-depth point at the target pixel (fit_kernels._back_project)
-    xc = (target_c - half) * d / FOCAL_PX - cam[0, 3]
-    yc = -(target_r - half) * d / FOCAL_PX - cam[1, 3]
-    zc = -d - cam[2, 3]
-    pulled = np.ascontiguousarray(np.stack([xc, yc, zc], -1) @ cam[:3, :3], np.float32)
-    # a point pulled over the head at its depth would be inside it (and push-out would
-    # throw it back out): it comes forward along its ray to lie on the bust instead
-    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    k.before_bust(pulled, out_side, cam, ell, params.pull_bust_margin)
-    shift = np.where(out_side[..., None], pulled - strands, 0.0).astype(np.float32)
-    # the pulled points land where pulled; their neighbours follow part of the way
-    shift = np.where(out_side[..., None], shift, smooth(shift, params.pull_sigma))
-    shift[:, 0] = 0.0
-    return strands + shift
+    return _move_at_depth(strands, v, cam, bust, move, to_c, to_r, params)
 
 
 def change(
@@ -327,7 +360,7 @@ def change(
     fitted, traced = trace(base, image, view, bust, params)
     if params.pull_sigma >= 0:  # every guide, traced or not (a hidden layer shows too)
         fitted = np.where(traced[:, None, None], fitted, base)
-        fitted = pull_inside(fitted, image[2] == orientation.LABEL_HAIR, view, bust, params)
+        fitted = to_outline(fitted, image[2] == orientation.LABEL_HAIR, view, bust, params)
         traced |= (fitted != base).any(axis=(1, 2))
     if not traced.any():
         return none

@@ -266,3 +266,24 @@ def test_hair_drawn_outside_a_tighter_region_is_pulled_in(hair):
     before, after = int((drawn[0] & far).sum()), int((drawn[1] & far).sum())
     assert before > 500  # the unfitted answer fills the band
     assert after < 0.3 * before, (before, after)
+
+
+def test_outline_short_of_a_wider_region_is_pushed_out(hair):
+    """The picture shows hair 6 px beyond the answer's outline (over the background): the
+    fitted answer must cover much of that band."""
+    import cv2
+
+    strands, cells = hair
+    image = _input(strands)
+    region = (image[2] == 1.0).astype(np.uint8)
+    wide = cv2.dilate(region, np.ones((13, 13), np.uint8)) > 0
+    band = wide & (region == 0) & ~np.isfinite(body_depth(VIEW, BUST))
+    widened = image.copy()
+    widened[:2, band] = image[:2].reshape(2, -1).mean(axis=1)[:, None]  # some direction
+    widened[2, band] = 1.0
+    drawn = [
+        fit.render_hair(_final(strands, cells, widened, fitted), VIEW, BUST)[0]
+        for fitted in (False, True)
+    ]
+    before, after = int((drawn[0] & band).sum()), int((drawn[1] & band).sum())
+    assert after > before + 0.3 * band.sum(), (before, after, int(band.sum()))
