@@ -50,6 +50,7 @@ from hairnet.model_folder import (
     STRAND_DECODER,
     hash_table,
 )
+from hairnet.onnx_session import onnx_session
 from hairnet.scalp import grid_scalp
 
 from .model import HairNet, ModelConfig
@@ -94,25 +95,14 @@ def export_graphs(model: HairNet, out: Path, dynamo: bool = True) -> None:
             )  # fmt: skip
 
 
-def session(path: Path, threads: int = 2):
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    # chained sessions: a spinning pool steals the cores from the next graph (docs/SPEC.md §10: 2×)
-    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-
-
 class OnnxHairNet:
     """The three graphs of a model folder chained, as the service runs them."""
 
     def __init__(self, folder: str | Path, threads: int = 2):
         folder = Path(folder)
-        self.encoder = session(folder / ENCODER.file, threads)
-        self.decoder = session(folder / DECODER.file, threads)
-        self.strand_decoder = session(folder / STRAND_DECODER.file, threads)
+        self.encoder = onnx_session(folder / ENCODER.file, threads)
+        self.decoder = onnx_session(folder / DECODER.file, threads)
+        self.strand_decoder = onnx_session(folder / STRAND_DECODER.file, threads)
 
     def features(self, image: np.ndarray) -> np.ndarray:
         """image (N, 3, 256, 256) float32 → features (N, C, 32, 32)."""
@@ -387,7 +377,7 @@ def strand_decoder_hw(model: HairNet, folder: Path, hw: int) -> float:
     with torch.no_grad():
         ref, _ = model.strand_decoder(x)
     feed = {STRAND_DECODER.input: x.numpy()}
-    (positions, _) = session(folder / STRAND_DECODER.file).run(None, feed)
+    (positions, _) = onnx_session(folder / STRAND_DECODER.file, 2).run(None, feed)
     assert positions.shape == (1, 3 * POINTS, hw, hw), positions.shape
     return float(np.abs(positions - ref.numpy()).max())
 

@@ -7,9 +7,8 @@ in `model.json` where one is given, loadable, with the contracted input and outp
 and raises `ModelLoadError` naming the file, so that a broken deployment fails at start-up
 instead of on the first request.
 
-Thread settings follow docs/SPEC.md §10: `session.intra_op.allow_spinning = 0` halves
-the time of the chained sessions on 2 cores (spinning threads of one session steal the
-cores the next one needs).
+Sessions come from `hairnet.onnx_session` (docs/SPEC.md §10: no spinning, which halves the
+time of the chained sessions on 2 cores).
 
 By default each graph run gets one thread and the service runs one model worker per core:
 on a busy server that does more work per core than onnxruntime's own threads, which wait
@@ -36,6 +35,7 @@ import numpy as np
 from hairnet import model_folder as contract
 from hairnet.bust import Bust
 from hairnet.model_folder import ModelLoadError
+from hairnet.onnx_session import onnx_session
 from hairnet.scalp import Scalp
 
 WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
@@ -56,20 +56,6 @@ class ModelInfo:
     config: dict[str, Any]
     hashes: dict[str, str]
     directory: str
-
-
-def _session_options(intra_op_threads: int, inter_op_threads: int):
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = intra_op_threads
-    opts.inter_op_num_threads = inter_op_threads
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    opts.add_session_config_entry("session.inter_op.allow_spinning", "0")
-    opts.log_severity_level = 3
-    return opts
 
 
 @dataclass
@@ -106,8 +92,6 @@ class HairNetModel:
         wide_threads : threads of the `wide` sessions (none are made when it is not more
             than intra_op_threads)
         """
-        import onnxruntime as ort
-
         root = Path(model_dir)
         if not root.is_dir():
             raise ModelLoadError(f"model folder {root} does not exist")
@@ -131,11 +115,7 @@ class HairNetModel:
 
         def session(path: Path, threads: int):
             try:
-                return ort.InferenceSession(
-                    str(path),
-                    sess_options=_session_options(threads, inter_op_threads),
-                    providers=["CPUExecutionProvider"],
-                )
+                return onnx_session(path, threads, inter_op_threads)
             except Exception as e:
                 raise ModelLoadError(f"model file {path} could not be loaded: {e}") from e
 

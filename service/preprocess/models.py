@@ -4,8 +4,8 @@ The default models are the MediaPipe conversions shipped in `models/third_party/
 (see its NOTICE and `tools/convert_mediapipe/convert.py`); nothing is downloaded. The face
 parsing model is optional and named by the settings (`mask.FaceParsingModel`).
 
-Session options follow docs/SPEC.md §10: a fixed intra-op thread count, no inter-op parallelism and
-no spinning (spinning threads steal the other sessions' cores when sessions are chained).
+Sessions come from `hairnet.onnx_session` (docs/SPEC.md §10: a fixed intra-op thread count,
+no inter-op parallelism, no spinning).
 """
 
 from __future__ import annotations
@@ -44,17 +44,12 @@ class SessionCache:
         return sess
 
     def _load(self, path: Path):
-        import onnxruntime as ort
+        from hairnet.onnx_session import onnx_session
 
         if not path.is_file():
             raise errors.ModelUnavailable(f"model file {path.name} is missing")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = self.threads
-        opts.inter_op_num_threads = 1
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         try:
-            return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+            return onnx_session(path, self.threads)
         except Exception as exc:  # onnxruntime raises its own exception types
             raise errors.ModelUnavailable(f"model file {path.name} does not load") from exc
 
