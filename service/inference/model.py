@@ -16,8 +16,8 @@ on each other inside every small run (measured on 2 cores at 16 clients: 44.8 re
 2 workers × 1 thread, 39.2 for 1 × 2). Large strand-decoder calls are where threads pay
 off (30K strands: 190 ms on one thread, 137 on two; two half-height slices run side by
 side took 166), and so does a batch that runs alone, with the other cores idle. Both go to
-a second set of sessions with `wide_threads` each (`HairNetModel.alone` tells a batch
-whether another one is running).
+a second set of sessions with `wide_threads` each: `HairNetModel.alone` tells a batch
+whether another one is running, and `runs_wide` is the one place that picks the set.
 """
 
 from __future__ import annotations
@@ -39,6 +39,19 @@ from hairnet.onnx_session import onnx_session
 from hairnet.scalp import Scalp
 
 WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
+
+
+def runs_wide(alone: bool, cells: int = 0) -> bool:
+    """The one choice between the two session sets: True → the `wide` sessions (a thread
+    per core), False → the narrow ones (`intra_op_threads`).
+
+    alone : the run's batch is the only one running (`HairNetModel.alone`): the other
+        cores are idle, so this run may take them
+    cells : feature cells (N·H·W) of a strand decode (0 for the encoder and decoder); over
+        WIDE_CELLS threads pay off even beside another batch (docs/BENCHMARKS.md)
+    A model without wide sessions runs everything on the narrow ones (`_session`).
+    """
+    return alone or cells > WIDE_CELLS
 
 
 @dataclass(frozen=True)
@@ -178,17 +191,18 @@ class HairNetModel:
         """One small run through every session (a session's first run is slow), and one
         strand decode over WIDE_CELLS cells (it sizes the wide session's memory arena)."""
         side = math.isqrt(WIDE_CELLS) + 1
-        for wide in (False, True) if self.wide else (False,):
+        for alone in (False, True) if self.wide else (False,):
             f = self.decode(
-                self.encode(np.zeros((1, *contract.IMAGE_SHAPE), np.float32), wide), wide
+                self.encode(np.zeros((1, *contract.IMAGE_SHAPE), np.float32), alone), alone
             )
-            self.strand_decode(f, wide)
+            self.strand_decode(f, alone)
         self.strand_decode(np.zeros((1, self.info.feature_channels, side, side), np.float32))
 
     @contextmanager
     def alone(self) -> Iterator[bool]:
-        """`with model.alone() as wide:` around one batch; wide is True when no other batch
-        is running, so that this one may take every core (the `wide` sessions)."""
+        """`with model.alone() as alone:` around one batch; alone is True when no other
+        batch is running and there are `wide` sessions, so that this one may take every
+        core (`runs_wide` makes the choice, graph run by graph run)."""
         with self._lock:
             self._running += 1
             first = self._running == 1
@@ -199,26 +213,29 @@ class HairNetModel:
                 self._running -= 1
 
     # ------------------------------------------------------------------ graphs
-    def _session(self, graph: str, wide: bool):
-        return self.wide[graph] if wide and self.wide else self.sessions[graph]
+    def _session(self, graph: str, alone: bool, cells: int = 0):
+        """The session of `graph` for a run (alone, over `cells` feature cells)."""
+        if self.wide is not None and runs_wide(alone, cells):
+            return self.wide[graph]
+        return self.sessions[graph]
 
-    def encode(self, images: np.ndarray, wide: bool = False) -> np.ndarray:
+    def encode(self, images: np.ndarray, alone: bool = False) -> np.ndarray:
         """images : (N, 3, 256, 256) float32 in [0, 1] → z : (N, 512) float32 in [-1, 1]."""
-        return self._session(contract.ENCODER.name, wide).run(
+        return self._session(contract.ENCODER.name, alone).run(
             None, {contract.ENCODER.input: images}
         )[0]
 
-    def decode(self, z: np.ndarray, wide: bool = False) -> np.ndarray:
+    def decode(self, z: np.ndarray, alone: bool = False) -> np.ndarray:
         """z : (N, 512) float32 → features : (N, C, 32, 32) float32."""
-        return self._session(contract.DECODER.name, wide).run(None, {contract.DECODER.input: z})[0]
+        return self._session(contract.DECODER.name, alone).run(None, {contract.DECODER.input: z})[0]
 
     def strand_decode(
-        self, features: np.ndarray, wide: bool = False
+        self, features: np.ndarray, alone: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """features : (N, C, H, W) float32 → positions (N, 300, H, W) root-relative metres,
-        curvatures (N, 100, H, W) metres (over WIDE_CELLS cells always on `wide`)."""
+        curvatures (N, 100, H, W) metres (on the sessions `runs_wide` picks)."""
         n, _, h, w = features.shape
-        session = self._session(contract.STRAND_DECODER.name, wide or n * h * w > WIDE_CELLS)
+        session = self._session(contract.STRAND_DECODER.name, alone, n * h * w)
         p, c = session.run(None, {contract.STRAND_DECODER.input: features})
         return p, c
 

@@ -55,13 +55,14 @@ class StrandOutput:
 def run_batch(model: HairNetModel, jobs: list[StrandJob]) -> list[StrandOutput]:
     """Run a batch of jobs through the graphs they need; results in the jobs' order.
 
-    A batch that runs while no other does uses the model's `wide` sessions (every core).
+    A batch that runs while no other does uses the model's `wide` sessions (every core;
+    the choice: `service.inference.model.runs_wide`).
     """
-    with model.alone() as wide:
-        return _run(model, jobs, wide)
+    with model.alone() as alone:
+        return _run(model, jobs, alone)
 
 
-def _run(model: HairNetModel, jobs: list[StrandJob], wide: bool) -> list[StrandOutput]:
+def _run(model: HairNetModel, jobs: list[StrandJob], alone: bool) -> list[StrandOutput]:
     timings: dict[str, float] = defaultdict(float)
     d = model.info.latent_dim
     z = np.empty((len(jobs), d), np.float32)
@@ -73,14 +74,14 @@ def _run(model: HairNetModel, jobs: list[StrandJob], wide: bool) -> list[StrandO
             z[i] = j.latent
     if with_image:
         t0 = time.perf_counter()
-        z[with_image] = model.encode(np.stack([jobs[i].image for i in with_image]), wide)
+        z[with_image] = model.encode(np.stack([jobs[i].image for i in with_image]), alone)
         timings["encoder"] += time.perf_counter() - t0
 
     outputs = [StrandOutput(latent=z[i].copy(), batch_size=len(jobs)) for i in range(len(jobs))]
     to_decode = [i for i, j in enumerate(jobs) if j.grid is not None]
     if to_decode:
         t0 = time.perf_counter()
-        features = model.decode(z[to_decode], wide)  # (M, C, 32, 32)
+        features = model.decode(z[to_decode], alone)  # (M, C, 32, 32)
         timings["decoder"] += time.perf_counter() - t0
         row = {i: k for k, i in enumerate(to_decode)}
         groups: dict[tuple[int, int], list[int]] = defaultdict(list)
@@ -95,7 +96,7 @@ def _run(model: HairNetModel, jobs: list[StrandJob], wide: bool) -> list[StrandO
                 up = upsample(features[[row[i] for i in chunk]], h, w)  # (G, C, h, w)
                 up = np.ascontiguousarray(up, np.float32)
                 t1 = time.perf_counter()
-                positions, curvatures = model.strand_decode(up, wide)
+                positions, curvatures = model.strand_decode(up, alone)
                 t2 = time.perf_counter()
                 timings["upsample"] += t1 - t0
                 timings["strand_decoder"] += t2 - t1
