@@ -18,6 +18,16 @@ Every format's `dumps(strands, **options) -> bytes` takes `strands` (n, p, 3) fl
 metres, SPEC §1 frame; every `loads(data) -> strands` gives them back, as (n, p, 3) or a
 list of (p_i, 3) float32 arrays for the formats that allow varying lengths. Importing
 this package is cheap: only numpy is imported until a USD function runs.
+
+Each `Format` names, in `options`, the keyword options its `dumps` takes from a
+reconstruction beyond the strands (the service supplies them by name, never by format):
+
+| option | value |
+|---|---|
+| `roots` | (n, 3) float32 metres, each strand's root |
+| `latent` | (D,) float32, the hairstyle's latent code |
+| `bust_mesh` | the bust as a triangle mesh (`Bust.mesh`), or None when not asked for |
+| `groom` | `groom.Groom`: root (u, v), guide flags, widths |
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ class Format:
     dumps : (strands (n, p, 3) float32 metres, **options) -> bytes
     loads : bytes -> strands ((n, p, 3) float32, or a list of (p_i, 3) float32)
     description : one line for API docs
+    options : keyword options of `dumps` a reconstruction supplies (module doc's table)
     """
 
     name: str
@@ -50,6 +61,7 @@ class Format:
     dumps: Callable[..., bytes]
     loads: Callable[[bytes], np.ndarray | list[np.ndarray]]
     description: str
+    options: tuple[str, ...] = ()
 
     @property
     def filename(self) -> str:
@@ -71,6 +83,7 @@ FORMATS: dict[str, Format] = {
             arrays.dumps_npz,
             _npz_strands,
             "NumPy archive: strands (n, p, 3) float32 metres, plus roots/latent if given",
+            ("roots", "latent"),
         ),
         Format(
             "glb",
@@ -79,6 +92,7 @@ FORMATS: dict[str, Format] = {
             gltf.dumps,
             gltf.loads,
             "glTF 2.0 binary: one indexed LINES primitive, optional bust mesh",
+            ("bust_mesh", "groom"),
         ),
         Format(
             "data",
@@ -103,6 +117,7 @@ FORMATS: dict[str, Format] = {
             usd.dumps,
             usd.loads,
             "OpenUSD crate: UsdGeom.BasisCurves (linear, tapered widths)",
+            ("bust_mesh", "groom"),
         ),
     )
 }

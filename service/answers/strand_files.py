@@ -29,19 +29,29 @@ def export(
     grid: StrandGrid,
     bust: bool,
 ) -> bytes:
-    """Strands → file bytes in a binary format (every format but json). GLB and USD
-    carry the groom attributes (`hairnet.formats.groom`): root (u, v) and guide flag of
-    each strand from its grid cell, widths tapering to the tip."""
+    """Strands → file bytes in a binary format (every format but json), with the options
+    the format names (`Format.options`; GLB and USD carry the groom attributes of
+    `hairnet.formats.groom`: root (u, v) and guide flag of each strand from its grid cell,
+    widths tapering to the tip)."""
     f = runtime.formats[fmt]
-    mesh = runtime.bust_mesh() if bust else None
-    if fmt == "npz":
-        return f.dumps(strands, roots=grid.roots, latent=latent.astype(np.float32))
-    if fmt in ("glb", "usd"):
-        from hairnet.formats.groom import Groom
+    return f.dumps(
+        strands, **{name: OPTIONS[name](runtime, latent, grid, bust) for name in f.options}
+    )
 
-        groom = Groom.of(grid.root_uv(), grid.guides())
-        return f.dumps(strands, bust_mesh=mesh, groom=groom)
-    return f.dumps(strands)
+
+def _groom(runtime: Runtime, latent: np.ndarray, grid: StrandGrid, bust: bool):
+    from hairnet.formats.groom import Groom
+
+    return Groom.of(grid.root_uv(), grid.guides())
+
+
+# a format option's name → its value for one reconstruction (hairnet/formats' table)
+OPTIONS = {
+    "roots": lambda runtime, latent, grid, bust: grid.roots,
+    "latent": lambda runtime, latent, grid, bust: latent.astype(np.float32),
+    "bust_mesh": lambda runtime, latent, grid, bust: runtime.bust_mesh() if bust else None,
+    "groom": _groom,
+}
 
 
 def zip_frames(files: list[bytes], extension: str) -> bytes:
