@@ -1,5 +1,5 @@
-"""The CPU cores this process may use: the default number of model workers, the size of the
-per-request CPU limiter and the photo preprocessing's threads follow it."""
+"""The CPU cores this process may use: the default number of model workers, the sizes of the
+stage and refine pools (service/pools.py) and the photo preprocessing's threads follow it."""
 
 from __future__ import annotations
 

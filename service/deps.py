@@ -1,4 +1,7 @@
-"""Dependency aliases: routers take `RuntimeDep` / `SettingsDep`, tests override them."""
+"""Dependency aliases: routers take `RuntimeDep` / `SettingsDep`, tests override them.
+
+The dependencies are coroutines: FastAPI runs a plain function dependency in a worker
+thread, a hop per dependency per request for what is an attribute lookup."""
 
 from __future__ import annotations
 
@@ -12,12 +15,12 @@ from .runtime import Runtime
 from .settings import Settings
 
 
-def get_app_settings(request: Request) -> Settings:
+async def get_app_settings(request: Request) -> Settings:
     """The settings the app was built with (`create_app(settings)`, else the environment)."""
     return request.app.state.settings
 
 
-def get_runtime(request: Request) -> Runtime:
+async def get_runtime(request: Request) -> Runtime:
     """The loaded runtime; 503 while the model loads.
 
     Draining is not refused here: the middleware turns new work away after SIGTERM, so a
@@ -35,7 +38,7 @@ def get_runtime(request: Request) -> Runtime:
     return runtime
 
 
-def get_ticket(request: Request) -> Ticket:
+async def get_ticket(request: Request) -> Ticket:
     """The request's admission ticket (deadline from arrival), taken by the middleware;
     a request that reached a route without one (an app mounted without the middleware)
     gets a fresh unbounded one."""

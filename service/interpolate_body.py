@@ -99,7 +99,7 @@ async def parse(
     """The request as (fields, uploaded image files, input kind). JSON above
     `JSON_OFF_LOOP_BYTES` is parsed in a worker thread (stage `preprocess`)."""
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    limiter = runtime.cpu if runtime is not None else None
+    pool = runtime.stages if runtime is not None else None
     try:
         if ctype == "application/json":
             body = await request.body()
@@ -112,9 +112,7 @@ async def parse(
             if ticket is not None:
                 ticket.check("read")
             if len(body) > JSON_OFF_LOOP_BYTES and ticket is not None:
-                req = await in_thread(
-                    ticket, _parse_json, body, limiter=limiter, stage="preprocess"
-                )
+                req = await in_thread(ticket, _parse_json, body, pool=pool, stage="preprocess")
             else:
                 req = _parse_json(body)
             return req, [], "photo"
@@ -130,7 +128,7 @@ async def parse(
             texts = sum(len(v) for _, v in form.multi_items() if isinstance(v, str))
             if texts > JSON_OFF_LOOP_BYTES and ticket is not None:
                 req = await in_thread(
-                    ticket, _parse_form_fields, form, limiter=limiter, stage="preprocess"
+                    ticket, _parse_form_fields, form, pool=pool, stage="preprocess"
                 )
             else:
                 req = _parse_form_fields(form)

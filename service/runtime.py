@@ -13,17 +13,16 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
-import anyio
 import numpy as np
 
 from hairnet.model_folder import IMAGE_SHAPE
 
 from .admission import Admission
-from .cores import cpu_cores
 from .inference.batching import Batcher
 from .inference.model import HairNetModel
 from .inference.strand_jobs import StrandJob, run_batch
 from .metrics import Metrics
+from .pools import Pools
 from .reconstruct import fit, refine
 from .reconstruct import view as view_estimate
 from .reconstruct.density import GridCache
@@ -59,7 +58,7 @@ class Runtime:
     metrics: Metrics
     params: RefineParams
     formats: dict[str, Any]
-    cpu: anyio.CapacityLimiter | None = None  # per-request CPU work, one per core
+    pools: Pools | None = None  # every thread pool (service/pools.py)
     admission: Admission | None = None  # the one admission point (service/admission.py)
     fit_params: fit.FitParams = field(default_factory=fit.FitParams)
     ready: bool = False
@@ -84,14 +83,19 @@ class Runtime:
         # OpenBLAS's idle threads spin after each matrix product and take the cores from
         # onnxruntime: one BLAS thread made a 1K-strand batch 31 → 22 ms, 30K 284 → 246 ms
         threadpool_limits(settings.blas_threads, user_api="blas")
-        model = await asyncio.to_thread(
-            HairNetModel.load,
-            settings.model_dir,
-            settings.precision,
-            settings.intra_op_threads,
-            settings.inter_op_threads,
-            wide_threads=cpu_cores(),
-        )
+        pools = Pools.start(settings)
+        try:
+            model = await asyncio.to_thread(
+                HairNetModel.load,
+                settings.model_dir,
+                settings.precision,
+                settings.intra_op_threads,
+                settings.inter_op_threads,
+                wide_threads=pools.refine_threads,  # a thread per core
+            )
+        except BaseException:
+            await pools.close(timeout=0)
+            raise
         batcher = Batcher(
             partial(run_batch, model),
             max_batch=settings.max_batch,
@@ -99,6 +103,7 @@ class Runtime:
             queue_size=settings.queue_size,
             workers=settings.workers,
             observer=metrics,
+            executor=pools.model,
         )
         await batcher.start()
         rt = cls(
@@ -109,7 +114,7 @@ class Runtime:
             metrics=metrics,
             params=refine_params(settings),
             formats=dict(FORMATS),
-            cpu=anyio.CapacityLimiter(cpu_cores()),
+            pools=pools,
             admission=Admission(
                 settings.admission_capacity,
                 settings.request_timeout_s,
@@ -143,10 +148,18 @@ class Runtime:
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:
-        """Drain: refuse new jobs, finish the accepted ones, stop the workers."""
+        """Drain: refuse new jobs, finish the accepted ones, stop the workers, close the
+        pools (waiting for the threads of requests that were given up)."""
         self.ready = False
         self.draining = True
         await self.batcher.close(timeout=self.settings.drain_timeout_s)
+        if self.pools is not None:
+            await self.pools.close(timeout=self.settings.drain_timeout_s)
+
+    @property
+    def stages(self):
+        """The executor of the requests' CPU stages (None: the loop's default)."""
+        return self.pools.stages if self.pools is not None else None
 
     def bust_mesh(self):
         """The bust as a triangle mesh (trimesh), built once."""

@@ -118,6 +118,6 @@ class BodyPieces(Response):
 async def answer_json(runtime: Runtime, ticket: Ticket, content: object, headers: dict) -> Response:
     """The JSON answer, serialised off the event loop in pieces (stage `serialise`)."""
     pieces = await in_thread(
-        ticket, dumps_json_pieces, content, limiter=runtime.cpu, stage="serialise"
+        ticket, dumps_json_pieces, content, pool=runtime.stages, stage="serialise"
     )
     return BodyPieces(pieces, "application/json", headers)

@@ -49,6 +49,7 @@ def finish(
     """Network output → final strands (n, 100, 3) float32 metres (paper §3.4), moved by
     the fitting stage's change first when one is given."""
     shift = None if change is None else (change.index, change.rows)
+    pools = runtime.pools
     return reconstruct(
         out.positions,
         out.curvature_map,
@@ -57,9 +58,10 @@ def finish(
         runtime.params,
         refine=refine,
         phase_seed=grid.cells,
-        threads=int(runtime.cpu.total_tokens) if runtime.cpu else 1,
+        threads=pools.refine_threads if pools is not None else 1,
         cells=out.cells,
         shift=shift,
+        pool=pools.refine if pools is not None else None,
     )
 
 

@@ -1,12 +1,13 @@
-"""Running a request's stages off the event loop under its deadline: CPU work in a worker
-thread (`in_thread`), model work through the batching queue (`run_jobs`)."""
+"""Running a request's stages off the event loop under its deadline: CPU work in a thread
+of the runtime's stage pool (`in_thread`), model work through the batching queue
+(`run_jobs`)."""
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
-
-import anyio
+from concurrent.futures import Executor
 
 from ..admission import Ticket
 from ..inference.job_errors import DeadlineExceeded, QueueFull
@@ -18,20 +19,21 @@ async def in_thread(
     work: Ticket | float,
     fn,
     *args,
-    limiter: anyio.CapacityLimiter | None = None,
+    pool: Executor | None = None,
     stage: str | None = None,
 ):
-    """fn(*args) in a worker thread, given up at the deadline.
+    """fn(*args) in a thread of `pool`, given up at the deadline.
 
     work : the request's `Ticket` (its deadline, counted from arrival), or a deadline
         (time.monotonic seconds)
-    limiter : at most this many such calls at once (`Runtime.cpu`: one per core, so that
-        per-request numpy work cannot starve the model worker of the cores)
+    pool : `Runtime.stages` (one thread per core, so that per-request numpy work cannot
+        starve the model workers of the cores); None: the event loop's default executor
     stage : the stage's name in `hairnet_admission_total` (with a ticket)
     raises DeadlineExceeded when the deadline has passed before the stage starts (also
-    after waiting for a core) or passes while it runs (the thread runs on, its result is
-    dropped; it holds the ticket until it ends, so the admission budget is given back only
-    when its CPU is free)
+    after waiting for a thread: then it never runs) or passes while it runs. A running
+    stage is not stopped: its result is dropped, but it keeps its pool thread (its core)
+    and holds the ticket until it ends, so neither the pool nor the admission budget
+    is handed to other work while its CPU is still busy (service/pools.py).
     """
     ticket = work if isinstance(work, Ticket) else None
     deadline = ticket.deadline if ticket is not None else float(work)
@@ -48,7 +50,7 @@ async def in_thread(
                 return None
             state["started"] = True
         try:
-            if time.monotonic() >= deadline:  # waited past it for a core
+            if time.monotonic() >= deadline:  # waited past it for a thread
                 raise DeadlineExceeded()
             return fn(*args)
         finally:
@@ -58,8 +60,9 @@ async def in_thread(
     if ticket is not None:
         ticket.hold()
     try:
-        with anyio.fail_after(max(deadline - time.monotonic(), 0.0)):
-            return await anyio.to_thread.run_sync(run, abandon_on_cancel=True, limiter=limiter)
+        async with asyncio.timeout(max(deadline - time.monotonic(), 0.0)):
+            # cancelling this future gives up waiting; a running `run` goes on in its thread
+            return await asyncio.get_running_loop().run_in_executor(pool, run)
     except (TimeoutError, DeadlineExceeded):
         if ticket is not None and stage is not None:
             ticket.expired(stage)

@@ -22,7 +22,7 @@ import asyncio
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -63,6 +63,8 @@ class Batcher:
         (only while every other worker is busy)
     queue_size : most jobs waiting; beyond it `submit` raises QueueFull
     workers : batches in flight at once (threads)
+    executor : runs the batches, `workers` threads, owned by the caller (the service's
+        `Pools.model`); None: the batcher makes its own and shuts it down at `close`
     """
 
     def __init__(
@@ -74,6 +76,7 @@ class Batcher:
         queue_size: int = 64,
         workers: int = 1,
         observer: Observer | None = None,
+        executor: Executor | None = None,
     ):
         if max_batch < 1 or queue_size < 1 or workers < 1 or max_wait < 0:
             raise ValueError("max_batch, queue_size and workers must be ≥ 1, max_wait ≥ 0")
@@ -84,7 +87,8 @@ class Batcher:
         self._pending: deque[Job] = deque()
         self._arrived: asyncio.Event | None = None
         self._consumers: list[asyncio.Task] = []
-        self._executor: ThreadPoolExecutor | None = None
+        self._given = executor
+        self._executor: Executor | None = executor
         self._closing = False
         self._busy = 0  # consumers holding jobs (gathering a batch or running it)
         self._idle: asyncio.Event | None = None
@@ -95,7 +99,8 @@ class Batcher:
         self._arrived = asyncio.Event()
         self._idle = asyncio.Event()
         self._idle.set()
-        self._executor = ThreadPoolExecutor(self.workers, thread_name_prefix="hairnet-model")
+        if self._given is None:
+            self._executor = ThreadPoolExecutor(self.workers, thread_name_prefix="hairnet-model")
         self._consumers = [
             asyncio.create_task(self._consume(), name=f"hairnet-batcher-{k}")
             for k in range(self.workers)
@@ -117,7 +122,7 @@ class Batcher:
             task.cancel()
         await asyncio.gather(*self._consumers, return_exceptions=True)
         self._consumers = []
-        if self._executor is not None:
+        if self._executor is not None and self._given is None:
             self._executor.shutdown(wait=True)
             self._executor = None
 

@@ -25,7 +25,7 @@ of the project's machine and 100–150 ms on two (numpy took 1.1 s), 1K strands 
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +40,6 @@ from . import refine_kernels as kernels
 ROUNDING_MARGIN = 2e-6
 MIN_STRANDS_PER_THREAD = 4096  # below this a second thread costs more than it saves
 
-_pool: ThreadPoolExecutor | None = None
 _NO_SHIFT_INDEX = np.zeros(0, np.int64)
 _NO_SHIFT_ROWS = np.zeros((1, 1, 3), np.float32)
 
@@ -77,6 +76,7 @@ def refine_with_radius(
     cells: np.ndarray | None = None,
     keep_radius: bool = True,
     shift: tuple[np.ndarray, np.ndarray] | None = None,
+    pool: Executor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Network output → final strands, and the curl radius added at every point.
 
@@ -86,6 +86,7 @@ def refine_with_radius(
     roots : (n, 3) float, metres
     phase_seed : (n,) int ≥ 0 per-strand curl phase seed (default: the strand index)
     threads : slices of at least 4,096 strands run side by side in up to this many threads
+        of `pool` (the service's `Pools.refine`; None: a pool made for this call)
     cells : (n,) int, the column of each strand in the decoder layout
     keep_radius : False: radius comes back empty, (0, p) (`reconstruct` needs none)
     shift : (index (n,) int64, rows (k, p, 3) float32 metres): strand i's absolute points
@@ -135,12 +136,16 @@ def refine_with_radius(
     if parts == 1:
         run(0, n)
     else:
-        global _pool
-        if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix="refine")
         edges = np.linspace(0, n, parts + 1).astype(int)
-        for f in [_pool.submit(run, lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=True)]:
-            f.result()
+        own = ThreadPoolExecutor(parts, thread_name_prefix="refine") if pool is None else None
+        try:
+            runner = pool or own
+            slices = zip(edges[:-1], edges[1:], strict=True)
+            for f in [runner.submit(run, lo, hi) for lo, hi in slices]:
+                f.result()
+        finally:
+            if own is not None:
+                own.shutdown(wait=True)
     return out, radius
 
 
@@ -155,11 +160,12 @@ def reconstruct(
     threads: int = 1,
     cells: np.ndarray | None = None,
     shift: tuple[np.ndarray, np.ndarray] | None = None,
+    pool: Executor | None = None,
 ) -> np.ndarray:
     """Network output → final strands (n, p, 3) float32 metres; see `refine_with_radius`."""
     return refine_with_radius(
         offsets, curvatures, roots, bust, params, refine, phase_seed, threads, cells,
-        keep_radius=False, shift=shift,
+        keep_radius=False, shift=shift, pool=pool,
     )[0]  # fmt: skip
 
 

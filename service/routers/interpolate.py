@@ -87,7 +87,7 @@ async def interpolate(
         )
     blends = (weights @ codes.astype(np.float64)).astype(np.float32)  # (m, D)
     grid = await in_thread(
-        ticket, runtime.grids, req.strands, limiter=runtime.cpu, stage="reconstruct"
+        ticket, runtime.grids, req.strands, pool=runtime.stages, stage="reconstruct"
     )
     t0 = time.perf_counter()
     outs = await run_jobs(runtime, [StrandJob(latent=z, grid=grid) for z in blends], ticket)
@@ -103,7 +103,7 @@ async def interpolate(
             req.format,
             req.bust,
             fit_target(w, prepared) if req.fit else None,
-            limiter=runtime.cpu,
+            pool=runtime.stages,
             stage="reconstruct",
         )
         for out, w in zip(outs, weights, strict=True)
@@ -129,7 +129,7 @@ async def interpolate(
                 runtime, ticket, payloads[0], f.media_type, f.filename, headers
             )
         archive = await in_thread(
-            ticket, zip_frames, payloads, f.extension, limiter=runtime.cpu, stage="serialise"
+            ticket, zip_frames, payloads, f.extension, pool=runtime.stages, stage="serialise"
         )
         return file_response(archive, "application/zip", "frames.zip", headers)
     content = {
@@ -175,7 +175,7 @@ async def _encode_images(
                     False,
                     None,
                     runtime.model.bust if fit else None,
-                    limiter=runtime.cpu,
+                    pool=runtime.stages,
                     stage="preprocess",
                 )
             )

@@ -93,7 +93,7 @@ async def reconstruct(
     wants_view = fit or debug
     prepared, grid = await in_thread(
         ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
-        given_view, wants_view, limiter=runtime.cpu, stage="preprocess",
+        given_view, wants_view, pool=runtime.stages, stage="preprocess",
     )  # fmt: skip
     t_queue = time.perf_counter()
     job = StrandJob(image=prepared.image, grid=grid)
@@ -102,7 +102,7 @@ async def reconstruct(
     target = deliver.FitTarget(prepared.image, prepared.view) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
-        limiter=runtime.cpu, stage="reconstruct",
+        pool=runtime.stages, stage="reconstruct",
     )  # fmt: skip
     timings = {**prepared.timings}
     timings["queue"] = max(t_model - sum(out.timings.values()), 0.0)

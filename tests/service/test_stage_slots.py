@@ -1,0 +1,110 @@
+"""A stage thread keeps its slot until it really ends (service/pools.py, flow/offload.py).
+
+A request cut at its deadline (504) or cancelled (client gone) while its stage runs does
+not hand that stage's thread, nor its admission budget, to other work before the stage's
+function has returned; a stage still queued when its request gives up never runs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from service.admission import Admission
+from service.flow.offload import in_thread
+from service.inference.job_errors import DeadlineExceeded
+from service.pools import Pools
+
+NOT_STARTED_WAIT_S = 0.2  # how long B is watched for not starting
+
+
+def _blocker(release: threading.Event, started: threading.Event, log: list[str]):
+    def job():
+        started.set()
+        assert release.wait(30)
+        log.append("a ends")
+
+    return job
+
+
+@pytest.mark.parametrize("how", ["expired", "cancelled"])
+def test_a_given_up_stage_keeps_its_thread_and_budget(how):
+    release, a_started, b_started = threading.Event(), threading.Event(), threading.Event()
+    log: list[str] = []
+    admission = Admission(capacity=4, timeout_s=0.3 if how == "expired" else 30, retry_after_s=1)
+
+    def job_b():
+        b_started.set()
+        log.append("b starts")
+        return "b"
+
+    async def main():
+        with ThreadPoolExecutor(1) as pool:  # one core
+            ticket = admission.admit()
+            a = asyncio.ensure_future(
+                in_thread(ticket, _blocker(release, a_started, log), pool=pool, stage="model")
+            )
+            await asyncio.to_thread(a_started.wait, 30)
+            if how == "cancelled":
+                a.cancel()
+                with pytest.raises(asyncio.CancelledError):
+                    await a
+            else:
+                with pytest.raises(DeadlineExceeded):
+                    await a  # 504 at the ticket's deadline, the job still blocked
+            ticket.drop()  # the request's own reference goes, as the middleware does
+            assert not release.is_set() and admission.active == 1  # the stage holds it
+
+            b = asyncio.ensure_future(in_thread(time.monotonic() + 30, job_b, pool=pool))
+            started = await asyncio.to_thread(b_started.wait, NOT_STARTED_WAIT_S)
+            assert not started, "the given-up stage's thread went to another job"
+            release.set()
+            assert await b == "b"
+        assert log == ["a ends", "b starts"]
+        assert admission.active == 0  # given back once the stage really ended
+
+    asyncio.run(main())
+
+
+def test_a_stage_still_queued_when_its_request_gives_up_never_runs():
+    release, a_started = threading.Event(), threading.Event()
+    log: list[str] = []
+    admission = Admission(capacity=4, timeout_s=0.2, retry_after_s=1)
+
+    async def main():
+        with ThreadPoolExecutor(1) as pool:
+            a = asyncio.ensure_future(
+                in_thread(time.monotonic() + 30, _blocker(release, a_started, log), pool=pool)
+            )
+            await asyncio.to_thread(a_started.wait, 30)
+            ticket = admission.admit()
+            with pytest.raises(DeadlineExceeded):  # waits for the thread past its deadline
+                await in_thread(ticket, log.append, "b runs", pool=pool, stage="reconstruct")
+            ticket.drop()
+            assert admission.active == 0  # nothing of it runs: its budget is back at once
+            release.set()
+            await a
+        assert log == ["a ends"]
+
+    asyncio.run(main())
+
+
+def test_pools_are_sized_from_the_settings_and_closed(make_settings):
+    settings = make_settings(workers=3)
+
+    async def main():
+        one, two = Pools.start(settings, cores=1), Pools.start(settings, cores=2)
+        assert one.refine is None and one.refine_threads == 1
+        assert two.stages._max_workers == 2 and two.refine._max_workers == 2
+        assert two.model._max_workers == 3
+        for pools in (one, two):
+            await pools.close(timeout=10)
+            for pool in pools.executors:
+                with pytest.raises(RuntimeError):  # shut down: takes no more work
+                    pool.submit(print)
+
+    asyncio.run(main())
