@@ -1,4 +1,5 @@
-"""What the app holds while it runs: the model, its batching queue, caches, flags.
+"""What the app holds while it runs: the model, its batching queue, its thread pools
+(service/pools.py, closed by `Runtime.stop`), caches, flags.
 
 Created in the app's lifespan (`Runtime.start`), reached by the routers through the
 `RuntimeDep` dependency alias (service/deps.py), so tests can swap it.
