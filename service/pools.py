@@ -58,6 +58,8 @@ class Pools:
         running functions to end (their threads then exit; a stuck one is logged)."""
         for pool in self.executors:
             pool.shutdown(wait=False, cancel_futures=True)
+        if timeout <= 0:
+            return
 
         def join() -> None:
             for pool in self.executors:
