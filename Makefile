@@ -15,7 +15,7 @@ serve bench: export MALLOC_MMAP_THRESHOLD_ = 268435456
 serve bench: export MALLOC_TRIM_THRESHOLD_ = 1073741824
 
 .PHONY: serve test setup setup-dev web validator browser lint pytest openapi data train \
-        export evaluate montage bench podman-smoke scale-fault k8s-validate blender-addon \
+        export evaluate card montage bench podman-smoke scale-fault k8s-validate blender-addon \
         blender-check clean
 
 # ------------------------------------------------------------------ environments
@@ -74,7 +74,8 @@ montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
-	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1
+	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
+	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=115: the chunk's time budget
 
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
@@ -86,6 +87,18 @@ evaluate: setup-dev
 	    --train-data data/train-v2 --ablation previous=runs/previous --fit
 	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2-photo \
 	    --train-data data/train-v2 --ablation previous=runs/previous --out runs/eval/photo
+	if [ -d data/test-v1 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
+	    --data data/test-v1 --train-data data/train-v2 --ablation previous=runs/previous \
+	    --out runs/eval/v1; fi  # generator v1's split, made from a worktree at e391328
+
+card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
+	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
+	    --train-data data/train-v2 --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
+	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
+	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1")
+PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \
+    views, directions from the service's estimator on shaded renders)
+V1_HEADING := Generator v1's test split (data/test-v1, for continuity)
 
 bench: setup-dev
 	$(PY) -m bench.synth
