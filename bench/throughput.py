@@ -210,42 +210,49 @@ class Prober:
 
 
 def burst(url: str, n: int, strands: int, fmt: str) -> None:
-    """N portrait requests at once; prints status counts and latencies."""
+    """N portrait requests at once; prints status counts and latencies.
+
+    One asyncio client thread: the N connections are opened first, then every request is
+    written in one go, and each latency runs from its write to the end of its answer. (A
+    thread per request spent the cores the service needs and timed its own scheduling.)
+    """
+    import asyncio
+
     host, port = url.removeprefix("http://").split(":")
     fields = {"strands": str(strands), "format": fmt}
     body, content_type = multipart(fields, "image", "p.jpg", photo_jpeg(), "image/jpeg")
-    gate = threading.Barrier(n + 1)
-    results: list[tuple] = []
-    lock = threading.Lock()
+    request = (
+        f"POST /reconstruct HTTP/1.1\r\nHost: {host}\r\nContent-Type: {content_type}\r\n"
+        f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n"
+    ).encode() + body
 
-    def one() -> None:
-        conn = http.client.HTTPConnection(host, int(port), timeout=300)
-        try:
-            conn.connect()
-        finally:
-            gate.wait()
+    async def one(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> tuple:
         t0 = time.monotonic()
+        writer.write(request)
         try:
-            conn.request("POST", "/reconstruct", body, {"Content-Type": content_type})
-            r = conn.getresponse()
-            r.read()
-            item = (r.status, time.monotonic() - t0, r.getheader("Retry-After"))
-        except (OSError, http.client.HTTPException) as e:
-            item = (type(e).__name__, time.monotonic() - t0, None)
+            await writer.drain()
+        except OSError:
+            pass  # refused at its headers: the server may close before the body is in
+        try:
+            answer = await reader.read()  # Connection: close, so the answer ends at EOF
+        except OSError as e:
+            return (type(e).__name__, time.monotonic() - t0, None)
         finally:
-            conn.close()
-        with lock:
-            results.append(item)
+            writer.close()
+        head = answer.split(b"\r\n\r\n", 1)[0].decode("latin-1").split("\r\n")
+        if not head[0].startswith("HTTP/"):
+            return ("no answer", time.monotonic() - t0, None)
+        headers = dict(line.lower().split(": ", 1) for line in head[1:] if ": " in line)
+        return (int(head[0].split()[1]), time.monotonic() - t0, headers.get("retry-after"))
 
-    threads = [threading.Thread(target=one, daemon=True) for _ in range(n)]
-    for t in threads:
-        t.start()
+    async def run() -> tuple[list[tuple], float]:
+        conns = [await asyncio.open_connection(host, int(port)) for _ in range(n)]
+        t0 = time.monotonic()
+        results = await asyncio.gather(*(one(r, w) for r, w in conns))
+        return list(results), time.monotonic() - t0
+
     with Prober(url) as probe:
-        gate.wait()
-        t0 = time.monotonic()
-        for t in threads:
-            t.join()
-        wall = time.monotonic() - t0
+        results, wall = asyncio.run(run())
     counts: dict = {}
     for status, _, _ in results:
         counts[status] = counts.get(status, 0) + 1
