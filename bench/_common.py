@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import os
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import httpx
 import numpy as np
+
+from tests import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "models" / "hairnet-v1"
@@ -59,12 +56,6 @@ def photo_jpeg() -> bytes:
     return cv2.imencode(".jpg", skimage.data.astronaut()[..., ::-1])[1].tobytes()
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @dataclass(frozen=True)
 class Server:
     """A running `python -m service`: its base URL and process id."""
@@ -96,35 +87,11 @@ class Server:
 
 @contextmanager
 def service(env: dict[str, str], log: Path | None = None):
-    """`python -m service` on 127.0.0.1:PORT with extra HAIRNET_* settings; yields a Server."""
-    port = free_port()
-    full = {**os.environ, "HAIRNET_HOST": "127.0.0.1", "HAIRNET_PORT": str(port), **env}
-    out = open(log or os.devnull, "wb")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service"], cwd=ROOT, env=full, stdout=out, stderr=subprocess.STDOUT
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        t_end = time.monotonic() + 120
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(f"service exited with {proc.returncode}")
-            try:
-                if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > t_end:
-                raise TimeoutError("service not ready after 120 s")
-            time.sleep(0.1)
-        yield Server(url, proc.pid)
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        out.close()
+    """`python -m service` on 127.0.0.1:PORT with extra HAIRNET_* settings (the harness of
+    the tests, tests/harness.py); yields a Server."""
+    with harness.Server(env).start(log) as proc:
+        proc.wait_ready(120)
+        yield Server(proc.url, proc.pid)
 
 
 def server_timing(header: str) -> dict[str, float]:

@@ -273,7 +273,7 @@ def hostile(url: str) -> None:
     import httpx
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "service"))
-    from bad_inputs import cases
+    from tests.service.bad_inputs import cases
 
     host, port = url.removeprefix("http://").split(":")
     catalogue = cases()

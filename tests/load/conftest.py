@@ -2,20 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent / "service"))  # svc_helpers, bad_inputs
-
-from svc_helpers import shipped_model  # noqa: E402
-
-SECONDS = float(os.environ.get("HAIRNET_LOAD_SECONDS", "12"))  # short form for CI
-CLIENTS = int(os.environ.get("HAIRNET_LOAD_CLIENTS", "8"))
+from tests.service.svc_helpers import shipped_model
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """Start the service as `python -m service` does, optionally with injected faults.
 
-    python tests/load/serve.py          # settings from HAIRNET_* as usual
+    python -m tests.load.serve          # settings from HAIRNET_* as usual
 
 Test-only switches (environment):
     HAIRNET_TEST_SLOW_S=0.5   every model batch sleeps this long first
@@ -11,17 +11,13 @@ Test-only switches (environment):
 from __future__ import annotations
 
 import os
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import service.runtime as runtime  # noqa: E402
-from service.app import main  # noqa: E402
-from service.inference.strand_jobs import run_batch  # noqa: E402
+import service.runtime as runtime
+from service.app import main
+from service.inference.strand_jobs import run_batch
 
 POISON = (0.123, -0.456)
 

@@ -1,6 +1,6 @@
 """Load, overload, fault, drain and bad-input suite against a real uvicorn on 127.0.0.1.
 
-    pytest tests/load -s                         # short form (CI): about a minute
+    pytest -m load -s                            # short form (CI); `make test` runs it too
     HAIRNET_LOAD_SECONDS=60 HAIRNET_LOAD_CLIENTS=16 pytest tests/load -s   # longer
 
 Every loop is bounded in count and time; every server is stopped at the end.
@@ -20,13 +20,22 @@ from pathlib import Path
 import httpx
 import psutil
 import pytest
-from bad_inputs import cases
-from conftest import CLIENTS, SECONDS
-from server import Server
-from svc_helpers import orientation_image, png_bytes, upload
 
+from tests import harness
+from tests.service.bad_inputs import cases
+from tests.service.svc_helpers import orientation_image, png_bytes, upload
+
+pytestmark = pytest.mark.load
+
+SECONDS = float(os.environ.get("HAIRNET_LOAD_SECONDS", "12"))  # short form for CI
+CLIENTS = int(os.environ.get("HAIRNET_LOAD_CLIENTS", "8"))
 PNG = png_bytes(orientation_image(0))
 REPORT = os.environ.get("HAIRNET_LOAD_REPORT")
+
+
+def load_server(env: dict[str, str]) -> harness.Server:
+    """The service with the load suite's fault switches (tests/load/serve.py)."""
+    return harness.Server(env, module="tests.load.serve")
 
 
 def report(name: str, figures: dict) -> None:
@@ -80,7 +89,7 @@ def percentile(values: list[float], q: float) -> float:
 # ---------------------------------------------------------------------------- load
 def test_load(base_env, tmp_path):
     env = {**base_env, "HAIRNET_QUEUE_SIZE": "256", "HAIRNET_MAX_BATCH": "8"}
-    with Server(env).start(tmp_path / "server.log") as srv:
+    with load_server(env).start(tmp_path / "server.log") as srv:
         srv.wait_ready()
         proc = psutil.Process(srv.proc.pid)
         hammer(srv.url, CLIENTS, 3.0, 10_000)  # warm-up: threads, allocator arenas, caches
@@ -134,7 +143,7 @@ def test_overload(base_env, tmp_path):
         "HAIRNET_RETRY_AFTER_S": "2",
         "HAIRNET_TEST_SLOW_S": "0.05",
     }
-    with Server(env).start(tmp_path / "server.log") as srv:
+    with load_server(env).start(tmp_path / "server.log") as srv:
         srv.wait_ready()
         results = hammer(srv.url, 48, min(SECONDS, 6.0), 5_000)
         statuses = [r[2] for r in results]
@@ -161,11 +170,19 @@ def test_overload(base_env, tmp_path):
 
 # ---------------------------------------------------------------------------- faults
 def test_fault_inside_a_batch(base_env, tmp_path):
-    env = {**base_env, "HAIRNET_TEST_POISON": "1"}
+    """The poisoned batch answers 500; the requests around it, in flight at the same time
+    in other batches, all get 200."""
+    env = {**base_env, "HAIRNET_TEST_POISON": "1", "HAIRNET_MAX_BATCH": "1"}
     poison = [0.123, -0.456] + [0.0] * 510
-    with Server(env).start(tmp_path / "server.log") as srv:
+    with load_server(env).start(tmp_path / "server.log") as srv:
         srv.wait_ready()
-        with httpx.Client(timeout=30) as c:
+
+        def good(_) -> int:
+            with httpx.Client(timeout=60) as c:
+                return reconstruct(c, srv.url, strands=10).status_code
+
+        with httpx.Client(timeout=30) as c, ThreadPoolExecutor(4) as pool:
+            others = [pool.submit(good, i) for i in range(4)]
             r = c.post(srv.url + "/interpolate", json={"latents": [poison, poison], "strands": 10})
             assert r.status_code == 500
             assert r.json() == {
@@ -174,25 +191,24 @@ def test_fault_inside_a_batch(base_env, tmp_path):
                     "message": "the model failed on the batch that held this request; retry",
                 }
             }
-            assert reconstruct(c, srv.url).status_code == 200  # the next request is fine
+            assert [f.result() for f in others] == [200] * 4  # the other batches are fine
+            assert reconstruct(c, srv.url).status_code == 200  # and so is the next request
             assert c.get(srv.url + "/readyz").status_code == 200
         assert "injected fault" in srv.log()
 
 
 def _start_broken(base_env, tmp_path, model_dir, breakage) -> tuple[int, str, bool]:
+    """(exit code, log, whether /readyz ever answered 200) of a service on a broken copy."""
     broken = Path(shutil.copytree(model_dir, tmp_path / "broken"))
     breakage(broken)
-    srv = Server({**base_env, "HAIRNET_MODEL_DIR": str(broken)}).start(tmp_path / "log")
-    ever_ready = False
-    t_end = time.monotonic() + 60
-    while srv.proc.poll() is None and time.monotonic() < t_end:
-        try:
-            ever_ready |= httpx.get(srv.url + "/readyz", timeout=0.5).status_code == 200
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.05)
+    srv = load_server({**base_env, "HAIRNET_MODEL_DIR": str(broken)}).start(tmp_path / "log")
+    try:
+        srv.wait_ready(60)
+        ready = True
+    except RuntimeError:  # it exited before it was ever ready
+        ready = False
     code = srv.stop()
-    return code, srv.log(), ever_ready
+    return code, srv.log(), ready
 
 
 def test_missing_model_file_exits_naming_it(base_env, tmp_path, model_dir):
@@ -217,7 +233,7 @@ def test_corrupt_model_file_exits_naming_it(base_env, tmp_path, model_dir):
 # ---------------------------------------------------------------------------- drain
 def test_sigterm_drains_accepted_requests(base_env, tmp_path):
     env = {**base_env, "HAIRNET_TEST_SLOW_S": "0.6", "HAIRNET_MAX_BATCH": "1"}
-    srv = Server(env).start(tmp_path / "server.log")
+    srv = load_server(env).start(tmp_path / "server.log")
     try:
         srv.wait_ready()
         with ThreadPoolExecutor(3) as pool:
@@ -226,22 +242,21 @@ def test_sigterm_drains_accepted_requests(base_env, tmp_path):
                 with httpx.Client(timeout=30) as c:
                     return reconstruct(c, srv.url, strands=10).status_code
 
+            def readyz() -> int | str:
+                try:
+                    return httpx.get(srv.url + "/readyz", timeout=2).status_code
+                except httpx.HTTPError:
+                    return "refused"
+
             futures = [pool.submit(one, i) for i in range(3)]
-            t_end = time.monotonic() + 20
-            while time.monotonic() < t_end:  # until all three are in: one in the model
-                text = httpx.get(srv.url + "/metrics", timeout=5).text
-                if "hairnet_in_flight 4.0" in text:  # three + this scrape
-                    break
-                time.sleep(0.02)
+            # all three are in (one in the model, two queued): three + the scrape itself
+            harness.wait_until(
+                lambda: (srv.metric("hairnet_in_flight") or 0) >= 4, 20, "three requests in"
+            )
             srv.proc.send_signal(15)
-            time.sleep(0.1)
-            try:
-                late = httpx.get(srv.url + "/readyz", timeout=2).status_code
-            except httpx.HTTPError:
-                late = "refused"
+            harness.wait_until(lambda: readyz() in (503, "refused"), 10, "not ready on SIGTERM")
             codes = [f.result() for f in futures]
         assert codes == [200, 200, 200]  # nothing accepted is lost
-        assert late in (503, "refused")
         assert srv.proc.wait(30) in (0, -15)  # uvicorn re-raises SIGTERM after its drain
     finally:
         srv.stop()
@@ -249,7 +264,7 @@ def test_sigterm_drains_accepted_requests(base_env, tmp_path):
 
 # ---------------------------------------------------------------------------- bad input
 def test_bad_input_catalogue_over_http(base_env, tmp_path):
-    with Server(base_env).start(tmp_path / "server.log") as srv:
+    with load_server(base_env).start(tmp_path / "server.log") as srv:
         srv.wait_ready()
         with httpx.Client(timeout=60) as c:
             for case in cases():
@@ -280,7 +295,7 @@ def test_bad_input_catalogue_over_http(base_env, tmp_path):
 @pytest.mark.parametrize("path", ["/healthz", "/metrics"])
 def test_probes_open_with_keys(base_env, tmp_path, path):
     env = {**base_env, "HAIRNET_API_KEYS": "k" * 32}
-    with Server(env).start(tmp_path / "server.log") as srv:
+    with load_server(env).start(tmp_path / "server.log") as srv:
         srv.wait_ready()
         assert httpx.get(srv.url + path).status_code == 200
         with httpx.Client() as c:

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
-from svc_helpers import orientation_image, png_bytes
+
+from tests.service.svc_helpers import orientation_image, png_bytes
 
 Z = [0.0] * 512
 BODY_LIMIT = 20 * 1024 * 1024  # the default HAIRNET_MAX_BODY_BYTES

@@ -4,7 +4,6 @@ model when it exists, app clients, and orientation-image uploads."""
 from __future__ import annotations
 
 import contextlib
-import sys
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -14,12 +13,9 @@ import pytest
 warnings.filterwarnings("ignore", message=".*httpx.*")
 from fastapi.testclient import TestClient  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).parent))  # svc_helpers, for the test modules
-
-from svc_helpers import orientation_image, png_bytes  # noqa: E402
-
 from service.app import create_app  # noqa: E402
 from service.settings import Settings  # noqa: E402
+from tests.service.svc_helpers import orientation_image, png_bytes  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -11,12 +11,7 @@ import uvicorn
 
 from service import edge
 from service.app import create_app
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.harness import free_port
 
 
 class Live:

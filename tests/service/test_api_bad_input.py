@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from bad_inputs import cases
-from svc_helpers import assert_error
+
+from tests.service.bad_inputs import cases
+from tests.service.svc_helpers import assert_error
 
 
 @pytest.mark.parametrize("case", cases(), ids=lambda c: c.name)
@@ -20,7 +21,7 @@ def test_catalogue_is_large_enough():
 
 
 def test_service_still_answers_after_the_catalogue(client, orientation_png):
-    from svc_helpers import upload
+    from tests.service.svc_helpers import upload
 
     assert client.get("/readyz").status_code == 200
     assert client.post("/reconstruct", **upload(orientation_png, strands=10)).status_code == 200

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from svc_helpers import assert_error, upload
-
 from hairnet.model_folder import GEOMETRY, GRAPH_FILES
 from service.schemas import FORMAT_NAMES
+from tests.service.svc_helpers import assert_error, upload
 
 
 def test_healthz(client):

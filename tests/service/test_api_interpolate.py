@@ -8,9 +8,9 @@ import zipfile
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error, upload
 
 from hairnet.formats import arrays, usc_data
+from tests.service.svc_helpers import assert_error, upload
 
 
 @pytest.fixture(scope="module")

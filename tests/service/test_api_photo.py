@@ -7,7 +7,8 @@ import base64
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error
+
+from tests.service.svc_helpers import assert_error
 
 skimage_data = pytest.importorskip("skimage.data")
 

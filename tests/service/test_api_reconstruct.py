@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error, upload
 
 from hairnet.bust import Bust
 from hairnet.formats import arrays, cem_hair, gltf, usc_data
+from tests.service.svc_helpers import assert_error, upload
 
 ROOT = Path(__file__).resolve().parents[2]
 VALIDATOR = ROOT / "tools" / "gltf-validator"

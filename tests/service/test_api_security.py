@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from svc_helpers import assert_error, upload
+from tests.service.svc_helpers import assert_error, upload
 
 KEY = "k" * 24
 OTHER = "s3cret-key-number-two"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-from svc_helpers import assert_error, upload
+from tests.service.svc_helpers import assert_error, upload
 
 
 def slow(runtime, seconds: float, fail_when=None):

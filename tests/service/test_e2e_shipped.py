@@ -11,11 +11,11 @@ import contextlib
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from svc_helpers import orientation_image, png_bytes, shipped_model, upload
 
 from hairnet.bust import Bust
 from hairnet.formats import FORMATS
 from service.app import create_app
+from tests.service.svc_helpers import orientation_image, png_bytes, shipped_model, upload
 
 SHIPPED = shipped_model()
 # test_model_card.py fails when the model is missing; here the checks would only error

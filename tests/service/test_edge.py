@@ -9,7 +9,8 @@ import socket
 import time
 
 import pytest
-from live import Live
+
+from tests.service.live import Live
 
 
 def read_answer(sock: socket.socket) -> bytes:
@@ -142,7 +143,7 @@ def test_chunked_upload_is_cut_as_it_streams(live):
 
 def test_refused_before_the_body_is_read(make_settings, orientation_png):
     """With the budget full, a request is answered 503 on its headers alone."""
-    from svc_helpers import upload  # noqa: F401
+    from tests.service.svc_helpers import upload  # noqa: F401
 
     settings = make_settings(max_in_flight=1, request_timeout_s=20)
     with Live(settings) as server:

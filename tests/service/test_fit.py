@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error, png_bytes, upload
 
 from hairnet import orientation
 from hairnet.bust import Bust
@@ -13,6 +12,7 @@ from hairnet.camera import View
 from hairnet.render import body_depth
 from hairnet.scalp import grid_scalp
 from service.reconstruct import fit, refine
+from tests.service.svc_helpers import assert_error, png_bytes, upload
 
 VIEW = View(tz=-0.25)
 BUST = Bust()
@@ -201,7 +201,7 @@ def test_fit_false_is_the_unfitted_answer(client, orientation_png):
 
 
 def test_fitted_answer_differs_and_stays_outside_the_bust(client):
-    from svc_helpers import orientation_image
+    from tests.service.svc_helpers import orientation_image
 
     image = orientation_image(3, hair_box=(20, 200, 30, 226))
     png = png_bytes(image)

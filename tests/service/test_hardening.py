@@ -14,19 +14,13 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error, upload
 
 from service.flow import prepare
 from service.preprocess import intake
+from tests.harness import wait_until
+from tests.service.svc_helpers import assert_error, upload
 
 Z = [0.0] * 512
-
-
-def wait_for(predicate, timeout: float = 30.0) -> None:
-    t_end = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < t_end, "condition not reached"
-        time.sleep(0.01)
 
 
 def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_png, monkeypatch):
@@ -54,7 +48,7 @@ def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_p
             assert int(r.headers["retry-after"]) >= 1
         finally:
             release.set()
-        wait_for(lambda: admission.active == 0)
+        wait_until(lambda: admission.active == 0, 30, "the slot freed")
         monkeypatch.setattr(prepare, "prepare_job", inner)
         r = c.post("/reconstruct", **upload(orientation_png, strands=10, format="data"))
         assert r.status_code == 200
@@ -211,7 +205,7 @@ def test_16_bit_png_decodes_without_float64(monkeypatch):
 
 
 def test_decode_cost_from_the_header():
-    from bad_inputs import png_rgba16
+    from tests.service.bad_inputs import png_rgba16
 
     data = png_rgba16(100)
     assert intake.decode_cost(data, "PNG", (100, 100)) == (100 * 100 * 8, 4, 2)

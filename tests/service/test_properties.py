@@ -7,9 +7,9 @@ import json
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from svc_helpers import orientation_image, png_bytes
 
 from service.schemas import FORMAT_NAMES
+from tests.service.svc_helpers import orientation_image, png_bytes
 
 GOOD_PNG = png_bytes(orientation_image(3))
 FORMATS = list(FORMAT_NAMES)

@@ -13,13 +13,14 @@ import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
-from live import Live  # noqa: E402
 from schemathesis.checks import (  # noqa: E402
     content_type_conformance,
     not_a_server_error,
     response_schema_conformance,
     status_code_conformance,
 )
+
+from tests.service.live import Live  # noqa: E402
 
 EXAMPLES = int(os.environ.get("HAIRNET_SCHEMATHESIS_EXAMPLES", "25"))
 

@@ -1,7 +1,8 @@
 """The web client (web/, issue 7) in real headless Chromium against the real service.
 
-The test builds the page (`node web/build.mjs --out TMP/dist`), starts the service with
-uvicorn on a free port of 127.0.0.1 serving that build at `/`, and runs
+The test builds the page (`node web/build.mjs --out TMP/dist`), starts the service
+(tests/harness.py: `python -m service` on a free port of 127.0.0.1) serving that build at
+`/`, and runs
 `tests/web/drive.mjs` (playwright-core driving Debian's `/usr/bin/chromium`). The driver
 uploads two real portraits (scikit-image's astronaut and tests/data/grace_hopper.jpg),
 waits for the 3D view after each, moves the blend slider and saves canvas pixels; this
@@ -35,10 +36,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import subprocess
-import sys
-import time
 import urllib.error
 import urllib.request
 import uuid
@@ -46,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests import harness
 
 ROOT = Path(__file__).resolve().parents[2]
 WEB = ROOT / "web"
@@ -68,23 +68,19 @@ def _missing() -> str | None:
     return None
 
 
-pytestmark = pytest.mark.skipif(_missing() is not None, reason=str(_missing()))
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(_missing() is not None, reason=str(_missing())),
+]
 
 
 # ─────────────────────────────────────────────────────────────── fixtures
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _model_dir(tmp: Path) -> Path:
     if os.environ.get("HAIRNET_MODEL_DIR"):
         return Path(os.environ["HAIRNET_MODEL_DIR"])
     shipped = ROOT / "models" / "hairnet-v1"
     if (shipped / "model.json").exists():
         return shipped
-    pytest.importorskip("onnx", reason="no shipped model and no onnx to build the dev model")
     from service.inference.devmodel import build_dev_model
 
     return build_dev_model(tmp / "hairnet-dev")
@@ -163,60 +159,17 @@ def service(tmp_path_factory):
     assert build.returncode == 0, build.stderr
     assert (dist / "index.html").exists() and (dist / "vendor/three/build/three.module.js").exists()
 
-    port = _free_port()
-    env = os.environ | {
-        "HAIRNET_MODEL_DIR": str(_model_dir(tmp)),
-        "HAIRNET_STATIC_DIR": str(dist),
-        "HAIRNET_INTRA_OP_THREADS": "1",  # two cores, one of them busy elsewhere
-    }
-    env.pop("HAIRNET_API_KEYS", None)
-    log = (tmp / "service.log").open("wb")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uvicorn",
-            "service.app:app",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--no-access-log",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
+    srv = harness.Server(
+        {
+            "HAIRNET_MODEL_DIR": str(_model_dir(tmp)),
+            "HAIRNET_STATIC_DIR": str(dist),
+            "HAIRNET_INTRA_OP_THREADS": "1",  # two cores, one of them busy elsewhere
+            "HAIRNET_API_KEYS": None,
+        }
     )
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 180
-        while True:
-            if proc.poll() is not None:
-                pytest.fail(
-                    f"the service exited ({proc.returncode}):\n"
-                    + (tmp / "service.log").read_text()[-3000:]
-                )
-            try:
-                if _get(base + "/readyz", 2.0)[0] == 200:
-                    break
-            except OSError:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(
-                    "the service was not ready within 180 s:\n"
-                    + (tmp / "service.log").read_text()[-3000:]
-                )
-            time.sleep(0.5)
-        yield base, tmp
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+    with srv.start(tmp / "service.log"):
+        srv.wait_ready(180)
+        yield srv.url, tmp
 
 
 # ─────────────────────────────────────────────────────────────── helpers
@@ -247,8 +200,6 @@ def test_page_reconstructs_shows_hair_and_blends(service, portraits, no_face):
     # so that a preprocessing failure reads as one, not as a page timeout
     for p in portraits:
         status, body = _post_image(base + "/reconstruct", p, {"strands": "1", "format": "json"})
-        if status == 501:
-            pytest.skip(f"this build has no photo preprocessing: {body[:200]!r}")
         assert status == 200, f"POST /reconstruct {p.name}: HTTP {status} {body[:300]!r}"
 
     status, html = _get(base + "/")

@@ -1,0 +1,146 @@
+"""The one server harness of the tests and the benchmarks: the service as a process on a
+free port of 127.0.0.1, ready when /readyz answers 200; its log, its metrics, its stop.
+
+    with Server({"HAIRNET_MODEL_DIR": "..."}).start() as srv:
+        srv.wait_ready()
+        httpx.get(srv.url + "/v1/model")
+
+The command is `python -m service` unless `module` names another (the load suite's
+fault-injecting tests.load.serve). An env value of None removes that variable.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(condition: Callable[[], object], timeout: float, what: str) -> None:
+    """Poll `condition` until it is true; fail (AssertionError) after `timeout` seconds."""
+    t_end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < t_end, f"{what}: not reached within {timeout} s"
+        time.sleep(0.01)
+
+
+def metric(text: str, name: str, **labels: str) -> float | None:
+    """The value of sample `name` with these labels in a Prometheus text page, else None."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    for family in text_string_to_metric_families(text):
+        for sample in family.samples:
+            if sample.name == name and all(sample.labels.get(k) == v for k, v in labels.items()):
+                return sample.value
+    return None
+
+
+@dataclass
+class Server:
+    """A service process. `url` is http://127.0.0.1:PORT."""
+
+    env: dict[str, str | None] = field(default_factory=dict)
+    module: str = "service"
+    port: int = field(default_factory=free_port)
+    proc: subprocess.Popen | None = None
+    log_path: Path | None = None
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def start(self, log_path: Path | None = None) -> Server:
+        """Start the process, its output in `log_path` (default: a temporary file)."""
+        env = {**os.environ, "HAIRNET_HOST": "127.0.0.1", "HAIRNET_PORT": str(self.port)}
+        env = {k: v for k, v in (env | self.env).items() if v is not None}
+        if log_path is None:
+            fd, name = tempfile.mkstemp(prefix="hairnet-service-", suffix=".log")
+            os.close(fd)
+            log_path, self._owned = Path(name), True
+        else:
+            self._owned = False
+        self.log_path = log_path
+        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self._final = None
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", self.module],
+            cwd=ROOT,
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+        )
+        return self
+
+    def wait_ready(self, timeout: float = 120.0) -> None:
+        """Poll /readyz until 200; raise with the log when the process exits (RuntimeError)
+        or `timeout` passes (TimeoutError)."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"service exited with {self.proc.returncode}:\n{self.log(3000)}")
+            try:
+                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.05)
+        raise TimeoutError(f"service not ready after {timeout} s:\n{self.log(3000)}")
+
+    def metric(self, name: str, **labels: str) -> float | None:
+        """One sample of GET /metrics, parsed (None when absent)."""
+        return metric(httpx.get(self.url + "/metrics", timeout=5).text, name, **labels)
+
+    def log(self, tail: int | None = None) -> str:
+        """The process's output (its last `tail` characters)."""
+        if self._final is None:
+            if not self._log.closed:
+                self._log.flush()
+            text = self.log_path.read_text(errors="replace")
+        else:
+            text = self._final
+        return text[-tail:] if tail else text
+
+    def stop(self, timeout: float = 30.0) -> int:
+        """SIGTERM, wait; SIGKILL if it hangs. Returns the exit code."""
+        if self.proc is None:
+            return 0
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        if not self._log.closed:
+            self._log.close()
+            if self._owned:
+                self._final = self.log_path.read_text(errors="replace")
+                self.log_path.unlink(missing_ok=True)
+        return self.proc.returncode
+
+    def __enter__(self) -> Server:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
