@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from pydantic import BaseModel
 
 from hairnet import orientation
 from hairnet.model_folder import FILES
@@ -66,3 +67,15 @@ def assert_error(response, status: int, code: str, fragment: str | None = None) 
     if fragment is not None:
         assert fragment in body["error"]["message"], body["error"]["message"]
     return body["error"]
+
+
+def validated(response, model: type[BaseModel], status: int = 200) -> dict:
+    """The JSON body of an answer, checked against its response model (service/schemas.py):
+    the status, the content type, every field as the model types it and no field it does
+    not declare (the routers write these answers themselves, past pydantic)."""
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/json")
+    body = response.json()
+    parsed = model.model_validate(body)
+    assert parsed.model_dump(mode="json", exclude_unset=True) == body, "fields off the model"
+    return body

@@ -3,27 +3,23 @@
 from __future__ import annotations
 
 from hairnet.model_folder import GEOMETRY, GRAPH_FILES
-from service.schemas import FORMAT_NAMES
-from tests.service.svc_helpers import assert_error, upload
+from service.schemas import FORMAT_NAMES, Health, ModelDescription, Readiness
+from tests.service.svc_helpers import assert_error, upload, validated
 
 
 def test_healthz(client):
     r = client.get("/healthz")
-    assert r.status_code == 200
-    assert r.json() == {"status": "ok"}
+    assert validated(r, Health) == {"status": "ok"}
     assert r.headers["x-model-version"] == "dev-0"
 
 
 def test_readyz_after_warmup(client):
     r = client.get("/readyz")
-    assert r.status_code == 200
-    assert r.json() == {"status": "ready", "model_version": "dev-0"}
+    assert validated(r, Readiness) == {"status": "ready", "model_version": "dev-0"}
 
 
 def test_model_description(client, dev_model_dir):
-    r = client.get("/v1/model")
-    assert r.status_code == 200
-    info = r.json()
+    info = validated(client.get("/v1/model"), ModelDescription)
     assert info["name"] == "hairnet-dev" and info["version"] == "dev-0"
     assert info["precision"] == "fp32"
     assert info["latent_dim"] == 512 and info["feature_channels"] == 16
@@ -36,7 +32,7 @@ def test_model_description(client, dev_model_dir):
 
 def test_int8_variant_loads(make_client):
     with make_client(precision="int8") as c:
-        info = c.get("/v1/model").json()
+        info = validated(c.get("/v1/model"), ModelDescription)
         assert info["precision"] == "int8"
         assert "int8/encoder.onnx" in info["hashes"]
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from hairnet.formats import arrays, usc_data
-from tests.service.svc_helpers import assert_error, upload
+from service.schemas import InterpolateResponse, ReconstructResponse
+from tests.service.svc_helpers import assert_error, upload, validated
 
 
 @pytest.fixture(scope="module")
@@ -19,8 +20,7 @@ def styles(client, orientation_png, orientation_png_b) -> list[dict]:
     out = []
     for png in (orientation_png, orientation_png_b):
         r = client.post("/reconstruct", **upload(png, strands=200, fit=False))
-        assert r.status_code == 200
-        out.append(r.json())
+        out.append(validated(r, ReconstructResponse))
     return out
 
 
@@ -36,7 +36,7 @@ def test_weight_one_gives_back_each_end(client, styles):
             },
         )
         assert r.status_code == 200, r.text
-        frame = r.json()["frames"][0]
+        frame = validated(r, InterpolateResponse)["frames"][0]
         assert frame["weights"] == w
         assert frame["latent"] == styles[k]["latent"]
         np.testing.assert_allclose(frame["strands"], styles[k]["strands"], atol=2e-4)
@@ -47,7 +47,7 @@ def test_half_blend_lies_between(client, styles):
     r = client.post(
         "/interpolate", json={"latents": [list(za), list(zb)], "weights": [1, 1], "strands": 200}
     )
-    frame = r.json()["frames"][0]
+    frame = validated(r, InterpolateResponse)["frames"][0]
     assert frame["weights"] == [0.5, 0.5]
     np.testing.assert_allclose(frame["latent"], (za + zb) / 2, atol=1e-6)
     assert not np.allclose(frame["strands"], styles[0]["strands"], atol=1e-3)
@@ -57,7 +57,7 @@ def test_steps_sequence(client, styles):
     body = {"latents": [s["latent"] for s in styles], "steps": 5, "strands": 50}
     r = client.post("/interpolate", json=body)
     assert r.status_code == 200
-    answer = r.json()
+    answer = validated(r, InterpolateResponse)
     assert answer["strand_count"] == 50 and answer["points_per_strand"] == 100
     assert r.headers["x-frame-count"] == "5"
     weights = [f["weights"] for f in answer["frames"]]
@@ -73,12 +73,12 @@ def test_four_corner_bilinear(client, styles):
     r = client.post(
         "/interpolate", json={"latents": corners, "corners": [0.25, 0.5], "strands": 20}
     )
-    frame = r.json()["frames"][0]
+    frame = validated(r, InterpolateResponse)["frames"][0]
     s, t = 0.25, 0.5
     want = (1 - s) * (1 - t) * za + s * (1 - t) * zb + (1 - s) * t * zc + s * t * zd
     np.testing.assert_allclose(frame["latent"], want, atol=1e-6)
     grid = client.post("/interpolate", json={"latents": corners, "steps": 3, "strands": 10})
-    frames = grid.json()["frames"]
+    frames = validated(grid, InterpolateResponse)["frames"]
     assert len(frames) == 9
     np.testing.assert_allclose(frames[0]["latent"], za, atol=1e-7)
     np.testing.assert_allclose(frames[2]["latent"], zb, atol=1e-7)  # s = 1, t = 0
@@ -88,7 +88,7 @@ def test_four_corner_bilinear(client, styles):
 
 def test_default_is_equal_weights(client, styles):
     r = client.post("/interpolate", json={"latents": [s["latent"] for s in styles], "strands": 5})
-    assert r.json()["frames"][0]["weights"] == [0.5, 0.5]
+    assert validated(r, InterpolateResponse)["frames"][0]["weights"] == [0.5, 0.5]
 
 
 def test_binary_single_frame_and_zip_sequence(client, styles):
@@ -138,7 +138,7 @@ def test_images_as_multipart(client, styles, orientation_png, orientation_png_b)
         data={"input": "orientation", "weights": "[0, 1]", "strands": "200"},
     )
     assert r.status_code == 200, r.text
-    frame = r.json()["frames"][0]
+    frame = validated(r, InterpolateResponse)["frames"][0]
     np.testing.assert_allclose(frame["latent"], styles[1]["latent"], atol=1e-6)
 
 
@@ -159,7 +159,7 @@ def test_latents_as_multipart_text(client, styles):
         },
     )
     assert r.status_code == 200, r.text
-    assert len(r.json()["frames"]) == 2
+    assert len(validated(r, InterpolateResponse)["frames"]) == 2
 
 
 # ------------------------------------------------------------------------ errors

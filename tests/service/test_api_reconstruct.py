@@ -13,7 +13,8 @@ import pytest
 
 from hairnet.bust import Bust
 from hairnet.formats import arrays, cem_hair, gltf, usc_data
-from tests.service.svc_helpers import assert_error, upload
+from service.schemas import ReconstructResponse
+from tests.service.svc_helpers import assert_error, upload, validated
 
 ROOT = Path(__file__).resolve().parents[2]
 VALIDATOR = ROOT / "tools" / "gltf-validator"
@@ -22,8 +23,7 @@ VALIDATOR = ROOT / "tools" / "gltf-validator"
 @pytest.fixture(scope="module")
 def answer(client, orientation_png) -> dict:
     r = client.post("/reconstruct", **upload(orientation_png, strands=1000, debug=True))
-    assert r.status_code == 200, r.text
-    return r.json()
+    return validated(r, ReconstructResponse)
 
 
 def test_json_answer_fields(answer):
@@ -85,8 +85,7 @@ def test_debug_images_are_pngs(answer):
 
 def test_no_debug_by_default(client, orientation_png):
     r = client.post("/reconstruct", **upload(orientation_png, strands=64))
-    assert r.status_code == 200
-    assert r.json()["debug"] is None
+    assert validated(r, ReconstructResponse)["debug"] is None
 
 
 @pytest.mark.parametrize("count", [1, 37, 1024, 5000])
@@ -106,8 +105,11 @@ def test_same_image_same_strands(client, orientation_png):
 
 
 def test_different_images_different_latents(client, orientation_png, orientation_png_b):
-    za = client.post("/reconstruct", **upload(orientation_png, strands=10)).json()["latent"]
-    zb = client.post("/reconstruct", **upload(orientation_png_b, strands=10)).json()["latent"]
+    za, zb = (
+        validated(client.post("/reconstruct", **upload(png, strands=10)), ReconstructResponse)
+        for png in (orientation_png, orientation_png_b)
+    )
+    za, zb = za["latent"], zb["latent"]
     assert np.abs(np.subtract(za, zb)).max() > 0.01
 
 

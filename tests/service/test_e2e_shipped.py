@@ -15,7 +15,14 @@ from fastapi.testclient import TestClient
 from hairnet.bust import Bust
 from hairnet.formats import FORMATS
 from service.app import create_app
-from tests.service.svc_helpers import orientation_image, png_bytes, shipped_model, upload
+from service.schemas import InterpolateResponse, ModelDescription, ReconstructResponse
+from tests.service.svc_helpers import (
+    orientation_image,
+    png_bytes,
+    shipped_model,
+    upload,
+    validated,
+)
 
 SHIPPED = shipped_model()
 # test_model_card.py fails when the model is missing; here the checks would only error
@@ -41,7 +48,7 @@ def png() -> bytes:
 
 
 def test_model_description(shipped):
-    info = shipped.get("/v1/model").json()
+    info = validated(shipped.get("/v1/model"), ModelDescription)
     assert info["latent_dim"] == 512
     assert info["version"] and info["hashes"]
 
@@ -63,21 +70,26 @@ def test_plausible_strands(shipped, png, count):
 def test_formats(shipped, png, fmt):
     r = shipped.post("/reconstruct", **upload(png, strands=300, format=fmt))
     assert r.status_code == 200, r.text
+    if fmt == "json":
+        assert validated(r, ReconstructResponse)["strand_count"] == 300
 
 
 def test_interpolation_end_points(shipped, png):
     # refine off: a curl threshold must not flip on batch-size rounding (1 vs 3 frames)
-    a = shipped.post("/reconstruct", **upload(png, strands=200, refine=False, fit=False)).json()
-    other = png_bytes(orientation_image(5))
-    b = shipped.post("/reconstruct", **upload(other, strands=200, refine=False, fit=False)).json()
+    a, b = (
+        validated(
+            shipped.post("/reconstruct", **upload(p, strands=200, refine=False, fit=False)),
+            ReconstructResponse,
+        )
+        for p in (png, png_bytes(orientation_image(5)))
+    )
     body = {"latents": [a["latent"], b["latent"]], "steps": 3, "strands": 200, "refine": False}
-    frames = shipped.post("/interpolate", json=body).json()["frames"]
+    frames = validated(shipped.post("/interpolate", json=body), InterpolateResponse)["frames"]
     np.testing.assert_allclose(frames[0]["strands"], a["strands"], atol=1e-3)
     np.testing.assert_allclose(frames[-1]["strands"], b["strands"], atol=1e-3)
 
 
 def test_int8_variant(make_settings, png):
-    if not (SHIPPED / "int8" / "encoder.onnx").is_file():
-        pytest.skip("no int8 variant shipped yet")
+    assert (SHIPPED / "int8" / "encoder.onnx").is_file(), "the shipped model has an int8 variant"
     with shipped_client(make_settings, precision="int8") as c:
         assert c.post("/reconstruct", **upload(png, strands=1024)).status_code == 200

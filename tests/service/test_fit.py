@@ -12,7 +12,8 @@ from hairnet.camera import View
 from hairnet.render import body_depth
 from hairnet.scalp import grid_scalp
 from service.reconstruct import fit, refine
-from tests.service.svc_helpers import assert_error, png_bytes, upload
+from service.schemas import InterpolateResponse, ReconstructResponse
+from tests.service.svc_helpers import assert_error, png_bytes, upload, validated
 
 VIEW = View(tz=-0.25)
 BUST = Bust()
@@ -163,8 +164,7 @@ def test_bad_view_is_refused_naming_the_component(client, orientation_png, view,
 
 def test_view_is_used_and_returned(client, orientation_png):
     r = client.post("/reconstruct", **upload(orientation_png, view="5,-20,0,0.01,0.02,-0.2"))
-    assert r.status_code == 200, r.text
-    body = r.json()
+    body = validated(r, ReconstructResponse)
     assert body["fit"] is True
     assert body["view"] == {"rx": 5, "ry": -20, "rz": 0, "tx": 0.01, "ty": 0.02, "tz": -0.2,
                             "source": "form"}  # fmt: skip
@@ -175,8 +175,7 @@ def test_view_is_used_and_returned(client, orientation_png):
 
 def test_view_is_estimated_without_the_field(client, orientation_png):
     r = client.post("/reconstruct", **upload(orientation_png))
-    assert r.status_code == 200, r.text
-    view = r.json()["view"]
+    view = validated(r, ReconstructResponse)["view"]
     assert view["source"] == "label"
     assert -90 <= view["ry"] <= 90 and -0.7 <= view["tz"] <= 0.2
 
@@ -188,16 +187,16 @@ def test_fit_false_is_the_unfitted_answer(client, orientation_png):
     from service.preprocess import orientation_upload
 
     r = client.post("/reconstruct", **upload(orientation_png, fit=False, strands=500))
-    assert r.status_code == 200, r.text
-    assert r.json()["fit"] is False and r.json()["view"] is None
-    assert "fit" not in r.json()["timings"]
+    body = validated(r, ReconstructResponse)
+    assert body["fit"] is False and body["view"] is None
+    assert "fit" not in body["timings"]
     runtime = client.app.state.runtime
     grid = runtime.grids(500)
     out = run_batch(
         runtime.model, [StrandJob(image=orientation_upload(orientation_png), grid=grid)]
     )
     expected = strands_json(finish(runtime, out[0], grid, True))
-    assert np.array_equal(np.asarray(r.json()["strands"], np.float32), expected)
+    assert np.array_equal(np.asarray(body["strands"], np.float32), expected)
 
 
 def test_fitted_answer_differs_and_stays_outside_the_bust(client):
@@ -207,7 +206,7 @@ def test_fitted_answer_differs_and_stays_outside_the_bust(client):
     png = png_bytes(image)
     on = client.post("/reconstruct", **upload(png, view="0,0,0,0,0,-0.25"))
     off = client.post("/reconstruct", **upload(png, view="0,0,0,0,0,-0.25", fit=False))
-    a, b = np.asarray(on.json()["strands"]), np.asarray(off.json()["strands"])
+    a, b = (np.asarray(validated(r, ReconstructResponse)["strands"]) for r in (on, off))
     assert not np.array_equal(a, b)
     assert not Bust().inside(a[:, 1:].reshape(-1, 3)).any()
 
@@ -217,11 +216,9 @@ def test_interpolate_images_take_fit(client, orientation_png, orientation_png_b)
              ("images", ("b.png", orientation_png_b, "image/png"))]  # fmt: skip
     data = {"input": "orientation", "steps": "3", "strands": "300", "fit": "true"}
     r = client.post("/interpolate", files=files, data=data)
-    assert r.status_code == 200, r.text
-    assert "fit" in r.json()["timings"]
+    assert "fit" in validated(r, InterpolateResponse)["timings"]
     r = client.post("/interpolate", files=files, data={**data, "fit": "false"})
-    assert r.status_code == 200, r.text
-    assert "fit" not in r.json()["timings"]
+    assert "fit" not in validated(r, InterpolateResponse)["timings"]
 
 
 def test_overlay_draws_only_what_the_camera_sees():

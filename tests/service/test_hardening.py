@@ -17,8 +17,9 @@ import pytest
 
 from service.flow import prepare
 from service.preprocess import intake
+from service.schemas import ReconstructResponse
 from tests.harness import wait_until
-from tests.service.svc_helpers import assert_error, upload
+from tests.service.svc_helpers import assert_error, upload, validated
 
 Z = [0.0] * 512
 
@@ -100,8 +101,7 @@ def test_idle_time_does_not_lower_the_rate():
 def test_json_answers_are_written_in_pieces(make_client, orientation_png):
     with make_client() as c:
         r = c.post("/reconstruct", **upload(orientation_png, strands=3000))
-        assert r.status_code == 200
-        body = r.json()
+        body = validated(r, ReconstructResponse)
         assert len(body["strands"]) == 3000 and len(body["strands"][0]) == 100
         assert int(r.headers["content-length"]) == len(r.content)
 
