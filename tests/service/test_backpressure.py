@@ -3,20 +3,24 @@ for that batch only, draining → 503, batching of concurrent requests."""
 
 from __future__ import annotations
 
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 from tests.service.svc_helpers import assert_error, upload
 
 
-def slow(runtime, seconds: float, fail_when=None):
-    """Wrap the batcher's model call: sleep first, raise when `fail_when(payloads)`."""
+def slow(runtime, seconds: float, fail_when=None, slept: threading.Event | None = None):
+    """Wrap the batcher's model call: sleep first (then set `slept`), raise when
+    `fail_when(payloads)`. Returns the batch sizes, in the order the batches ran."""
     inner = runtime.batcher.run_batch
     sizes = []
 
     def run_batch(payloads):
         sizes.append(len(payloads))
         time.sleep(seconds)
+        if slept is not None:
+            slept.set()
         if fail_when is not None and fail_when(payloads):
             raise RuntimeError("injected session failure")
         return inner(payloads)
@@ -61,10 +65,10 @@ def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
 
 def test_deadline_gives_504(make_client, orientation_png):
     with make_client(request_timeout_s=0.3) as c:
-        slow(c.app.state.runtime, 0.8)
-        t0 = time.perf_counter()
+        slept = threading.Event()
+        slow(c.app.state.runtime, 0.8, slept=slept)
         r = c.post("/reconstruct", **upload(orientation_png, strands=10))
-        assert time.perf_counter() - t0 < 0.75  # answered at the deadline, not after
+        assert not slept.is_set()  # answered at the deadline, not after the model call
         assert_error(
             r, 504, "deadline_exceeded", "the request did not finish within its 0.3 s deadline"
         )
@@ -81,10 +85,12 @@ def test_failing_batch_fails_its_callers_only(make_client, orientation_png):
                 return True
             return False
 
-        slow(runtime, 0.0, fail_once)
+        sizes = slow(runtime, 0.0, fail_once)
         answers = post_many(c, orientation_png, 3, strands=10, format="data")
         failed = [r for r in answers if r.status_code == 500]
-        assert failed, [r.status_code for r in answers]
+        # the first batch fails, every caller in it; the callers in the later ones get 200
+        assert len(failed) == sizes[0], ([r.status_code for r in answers], sizes)
+        assert sorted(r.status_code for r in answers) == [200] * (3 - sizes[0]) + [500] * sizes[0]
         for r in failed:
             assert_error(
                 r,
