@@ -13,11 +13,6 @@ def _usdchecker_on_every_usd():
     """Wrap `hairnet.formats.usd.dumps` (module and registry) so that each layer it returns
     is checked; a USD that fails fails the test that made it. The runtime copies the
     registry when a model loads, so the wrapper is in place before any service starts."""
-    try:
-        import pxr  # noqa: F401
-    except ImportError:  # the USD tests skip themselves
-        yield
-        return
     from hairnet import formats
     from hairnet.formats import usd
 

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pxr import Usd, UsdGeom
 
 from hairnet.bust import Bust
 from hairnet.formats import usd
 
 from .conftest import assert_same_strands
-
-pxr = pytest.importorskip("pxr")
-from pxr import Usd, UsdGeom  # noqa: E402
 
 
 def open_stage(tmp_path, data: bytes, suffix: str) -> Usd.Stage:

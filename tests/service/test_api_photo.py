@@ -7,10 +7,10 @@ import base64
 
 import numpy as np
 import pytest
+import skimage.data as skimage_data
 
-from tests.service.svc_helpers import assert_error
-
-skimage_data = pytest.importorskip("skimage.data")
+from service.schemas import InterpolateResponse, ReconstructResponse
+from tests.service.svc_helpers import assert_error, validated
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +27,7 @@ def photo_answer(client, portrait) -> dict:
         files={"image": ("astronaut.jpg", portrait, "image/jpeg")},
         data={"strands": "500", "debug": "true"},
     )
-    assert r.status_code == 200, r.text
-    return r.json()
+    return validated(r, ReconstructResponse)
 
 
 def test_photo_reconstruction(photo_answer):
@@ -81,5 +80,5 @@ def test_interpolate_photos(client, portrait, photo_answer):
         ],
         data={"weights": "[0.3, 0.7]", "strands": "500"},
     )
-    assert r.status_code == 200, r.text
-    np.testing.assert_allclose(r.json()["frames"][0]["latent"], photo_answer["latent"], atol=1e-5)
+    frame = validated(r, InterpolateResponse)["frames"][0]
+    np.testing.assert_allclose(frame["latent"], photo_answer["latent"], atol=1e-5)

@@ -10,9 +10,8 @@ from __future__ import annotations
 import os
 
 import pytest
-
-schemathesis = pytest.importorskip("schemathesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+import schemathesis
+from hypothesis import HealthCheck, given, settings
 from schemathesis.checks import (  # noqa: E402
     content_type_conformance,
     not_a_server_error,

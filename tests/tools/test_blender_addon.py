@@ -48,7 +48,8 @@ def run_check(*args: str) -> subprocess.CompletedProcess:
 
 @needs_blender
 def test_addon_builds_hair_and_imports(tmp_path):
-    pxr = pytest.importorskip("pxr")
+    import pxr
+
     n = 1500
     grid = GridCache(Bust(), grid_scalp())(n)
     strands = make_strands(n, 100)
