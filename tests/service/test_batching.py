@@ -13,16 +13,25 @@ from service.inference.job_errors import BatchFailed, DeadlineExceeded, QueueFul
 
 
 class Recorder:
-    """run_batch that records its batches; optional delay, failure on a poison payload."""
+    """run_batch that records its batches; optional delay, failure on a poison payload.
 
-    def __init__(self, delay: float = 0.0, poison: object = None):
+    started is set when a batch is in the model; with hold=True the first batch then waits
+    for `release` (set it to let it finish), so a test orders events without sleeping.
+    """
+
+    def __init__(self, delay: float = 0.0, poison: object = None, hold: bool = False):
         self.batches: list[list] = []
         self.delay, self.poison = delay, poison
         self.threads: set[str] = set()
+        self.started, self.release = threading.Event(), threading.Event()
+        if not hold:
+            self.release.set()
 
     def __call__(self, payloads: list) -> list:
         self.threads.add(threading.current_thread().name)
         self.batches.append(list(payloads))
+        self.started.set()
+        assert self.release.wait(10), "the test never released the batch"
         if self.delay:
             time.sleep(self.delay)
         if self.poison is not None and self.poison in payloads:
@@ -36,6 +45,11 @@ def run(coro):
 
 def later(seconds: float = 5.0) -> float:
     return time.monotonic() + seconds
+
+
+async def in_model(rec: Recorder) -> None:
+    """Until a batch of `rec` is in the model."""
+    assert await asyncio.to_thread(rec.started.wait, 10), "no batch reached the model"
 
 
 def test_results_reach_their_callers_in_batches():
@@ -126,37 +140,36 @@ def test_failure_fails_that_batch_only():
 
 
 def test_queue_full_is_refused_at_once():
-    rec = Recorder(delay=0.2)
+    """enqueue is synchronous: a full queue refuses without waiting for room."""
+    rec = Recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=2)
         await b.start()
         running = asyncio.ensure_future(b.submit(0, later()))
-        await asyncio.sleep(0.05)  # job 0 is in the model now
-        queued = [asyncio.ensure_future(b.submit(i, later())) for i in (1, 2)]
-        await asyncio.sleep(0)
-        t0 = time.perf_counter()
+        await in_model(rec)  # job 0 is in the model now
+        queued = b.enqueue([1, 2], later())
         with pytest.raises(QueueFull):
             b.enqueue([3], later())
-        refused_in = time.perf_counter() - t0
+        assert b.depth == 2  # the refused job left no trace
+        rec.release.set()
         results = await asyncio.gather(running, *queued)
         await b.close()
-        return refused_in, results
+        return results
 
-    refused_in, results = run(main())
-    assert refused_in < 0.01
-    assert results == [0, 10, 20]
+    assert run(main()) == [0, 10, 20]
 
 
 def test_expired_jobs_are_dropped_before_model_time():
-    rec = Recorder(delay=0.15)
+    rec = Recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=10)
         await b.start()
         slow = asyncio.ensure_future(b.submit(0, later()))
-        await asyncio.sleep(0.02)
-        doomed = b.enqueue([1], time.monotonic() + 0.05)[0]  # expires while 0 runs
+        await in_model(rec)
+        doomed = b.enqueue([1], time.monotonic())[0]  # expired by the time 0 is done
+        rec.release.set()
         with pytest.raises(DeadlineExceeded):
             await doomed
         assert await slow == 0
@@ -167,18 +180,18 @@ def test_expired_jobs_are_dropped_before_model_time():
 
 
 def test_submit_raises_deadline_and_cancels_its_job():
-    rec = Recorder(delay=0.2)
+    rec = Recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=10)
         await b.start()
         first = asyncio.ensure_future(b.submit(0, later()))
-        await asyncio.sleep(0.02)
+        await in_model(rec)
         with pytest.raises(DeadlineExceeded):
-            await b.submit(1, time.monotonic() + 0.05)
+            await b.submit(1, time.monotonic() + 0.05)  # while 0 is still in the model
+        rec.release.set()
         await first
-        await asyncio.sleep(0.05)
-        await b.close()
+        await b.close()  # drains: job 1, cancelled, is dropped there
 
     run(main())
     assert rec.batches == [[0]]
@@ -205,19 +218,24 @@ def test_close_drains_accepted_jobs_and_refuses_new_ones(workers, max_wait):
 
 
 def test_several_workers_run_batches_in_parallel():
-    rec = Recorder(delay=0.1)
+    """Four single batches meet at a barrier inside the model: only possible when all four
+    run at once (in a row, the first would wait there until the barrier's timeout)."""
+    rec = Recorder()
+    barrier = threading.Barrier(4, timeout=10)
+
+    def run_batch(payloads):
+        barrier.wait()
+        return rec(payloads)
 
     async def main():
-        b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=10, workers=4)
+        b = Batcher(run_batch, max_batch=1, max_wait=0.0, queue_size=10, workers=4)
         await b.start()
-        t0 = time.perf_counter()
-        await asyncio.gather(*(b.submit(i, later()) for i in range(4)))
-        elapsed = time.perf_counter() - t0
+        results = await asyncio.gather(*(b.submit(i, later()) for i in range(4)))
         await b.close()
-        return elapsed
+        return results
 
-    assert run(main()) < 0.3  # 4 × 0.1 s in parallel, not 0.4 s in a row
-    assert len(rec.threads) >= 2
+    assert run(main()) == [0, 10, 20, 30]
+    assert len(rec.threads) == 4
 
 
 def test_wrong_result_count_fails_the_batch():
