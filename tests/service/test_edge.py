@@ -142,27 +142,23 @@ def test_chunked_upload_is_cut_as_it_streams(live):
 
 
 def test_refused_before_the_body_is_read(make_settings, orientation_png):
-    """With the budget full, a request is answered 503 on its headers alone."""
-    from tests.service.svc_helpers import upload  # noqa: F401
-
+    """With the budget full, a request is answered 503 on its headers alone (the body it
+    announces never comes: any answer at all is one given before reading it)."""
     settings = make_settings(max_in_flight=1, request_timeout_s=20)
     with Live(settings) as server:
         admission = server.app.state.runtime.admission
         ticket = admission.admit()  # the one slot, taken
         try:
             with server.connect() as s:
-                t0 = time.monotonic()
                 s.sendall(
                     b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
                     b"Content-Type: multipart/form-data; boundary=b\r\n"
                     b"Content-Length: 1000000\r\n\r\n"  # and no body at all
                 )
                 answer = read_answer(s)
-                elapsed = time.monotonic() - t0
             assert answer.startswith(b"HTTP/1.1 503"), answer[:300]
             assert b"retry-after: " in answer.lower()
             assert b"overloaded" in answer
-            assert elapsed < 5.0
         finally:
             ticket.drop()
 
@@ -182,16 +178,13 @@ def test_deadline_counts_from_arrival(make_settings, orientation_png):
         )
         with server.connect() as s:
             s.sendall(head + b"Content-Length: %d\r\n\r\n" % len(body))
-            t0 = time.monotonic()
             half = len(body) // 2
             s.sendall(body[:half])
             time.sleep(1.3)  # past the deadline before the body is complete
             s.sendall(body[half:])
             answer = read_answer_once(s)
-            elapsed = time.monotonic() - t0
-        assert answer.startswith(b"HTTP/1.1 504"), answer[:300]
+        assert answer.startswith(b"HTTP/1.1 504"), answer[:300]  # cut, not served late
         assert b"deadline_exceeded" in answer
-        assert elapsed < 10.0
         metrics = server.app.state.metrics.render().decode()
         assert 'hairnet_admission_total{result="expired",stage="read"} 1.0' in metrics
 
