@@ -85,17 +85,22 @@ def test_retry_after_follows_the_measured_rate():
     first.drop()
 
 
-def test_idle_time_does_not_lower_the_rate():
-    from service.admission import Admission
+def test_idle_time_does_not_lower_the_rate(monkeypatch):
+    """On a test clock: five requests of 20 ms of work, each followed by 100 ms idle."""
+    from types import SimpleNamespace
 
-    a = Admission(capacity=10, timeout_s=30, retry_after_s=1)
+    from service import admission
+
+    clock = SimpleNamespace(now=1000.0)
+    monkeypatch.setattr(admission, "time", SimpleNamespace(monotonic=lambda: clock.now))
+    a = admission.Admission(capacity=10, timeout_s=30, retry_after_s=1)
     for _ in range(5):
         t = a.admit()
-        time.sleep(0.02)  # 20 ms of work ...
+        clock.now += 0.02  # 20 ms of work ...
         t.drop()
-        time.sleep(0.1)  # ... then 100 ms idle
-    rate = a.rate()
-    assert rate is not None and rate > 15, rate  # about 50/s of busy time, not 8/s
+        clock.now += 0.1  # ... then 100 ms idle
+    # 4 intervals over 80 ms of busy time: 50/s (over the 0.52 s of wall time, 8/s)
+    assert a.rate() == pytest.approx(50.0)
 
 
 def test_json_answers_are_written_in_pieces(make_client, orientation_png):
