@@ -3,14 +3,13 @@
 NPZ: one member `strands` (n, p, 3) float32 in metres, plus any extra named arrays the
 caller adds (for example `roots` (n, 3) float32 metres, `normals` (n, 3), `latent` (512,)
 float32, the hairstyle's code z). Saved uncompressed by default: float32 coordinates
-barely compress (about 7 %) and compression takes about 5 s for 30 K strands × 100 points
-(uncompressed: `dumps` 0.1–0.18 s, `loads` 0.06–0.12 s, 36 MB). Loading
-never unpickles (`allow_pickle=False`), so an archive cannot run code.
+barely compress, and compressing costs many times the uncompressed write
+(docs/BENCHMARKS.md, "Format writers and readers"). Loading never unpickles
+(`allow_pickle=False`), so an archive cannot run code.
 
 JSON: a list of strands, each a list of [x, y, z] in metres rounded to 4 decimals
 (0.1 mm, far below the network's error). The HTTP API serialises it itself; these helpers
-only convert. Measured on the shared 2-core dev machine for 1,024 strands × 100 points:
-`to_json` 0.08–0.25 s, then `json.dumps` of the result 0.25–0.42 s (2.7 MB).
+only convert.
 """
 
 from __future__ import annotations

@@ -21,10 +21,8 @@ Layout, little-endian::
 
 The format has no unit; this project writes and reads metres in the SPEC §1 frame (many
 published `.hair` models are in centimetres with z up: convert them yourself). A strand
-has at least one point (0 segments: a bald root) and at most 65,536 points.
-
-Measured on the shared 2-core dev machine (quiet – while the training job runs), 10,000
-strands × 100 points (12 MB): `dumps` 9–23 ms, `loads` 7–16 ms.
+has at least one point (0 segments: a bald root) and at most 65,536 points. Its costs:
+docs/BENCHMARKS.md, "Format writers and readers".
 """
 
 from __future__ import annotations

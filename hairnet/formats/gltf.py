@@ -27,9 +27,7 @@ frame exactly, so no node carries a transform.
 
 The GLB is written by hand (a JSON chunk and a BIN chunk, every buffer view 4-byte
 aligned); it passes the Khronos validator with 0 errors and 0 warnings
-(`tools/gltf-validator`). Measured on the shared 2-core dev machine (quiet – while the
-training job runs): 30,000 strands × 100 points (72 MB with strand ids) `dumps` 0.17–0.3 s,
-`loads` 0.09–0.26 s.
+(`tools/gltf-validator`). Its costs: docs/BENCHMARKS.md, "Format writers and readers".
 """
 
 from __future__ import annotations

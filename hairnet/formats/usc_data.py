@@ -13,10 +13,8 @@ the USC-HairSalon database itself, so its files load without conversion.
 
 Because every field is one 4-byte word, the whole file is read as one word array; only the
 walk from one strand header to the next is a Python loop (one step per strand, no work per
-point), and files whose strands all have one length skip even that. Measured on the
-shared 2-core dev machine (low figure quiet, high one while the training job runs):
-10,000 strands × 100 points (12 MB) `loads` 5–14 ms, `dumps` 9–30 ms; 10,000 strands of
-1–100 points (6 MB) `loads` 16–25 ms, `dumps` 19–30 ms.
+point), and files whose strands all have one length skip even that. Its costs:
+docs/BENCHMARKS.md, "Format writers and readers".
 """
 
 from __future__ import annotations

@@ -17,15 +17,13 @@ The stage, as DCC tools (Houdini, Blender, Maya, Omniverse) read hair::
     /Hairstyle/Bust       Mesh (optional): the bust's triangles, subdivisionScheme none
 
 Stage metadata: upAxis Y and metersPerUnit 1, which is the SPEC §1 frame, so no transform.
-Binary files are USD crate (`.usdc`, magic ``PXR-USDC``), text files `.usda`. pxr is heavy
-(about 0.5 s to import), so it is imported inside the functions only.
+Binary files are USD crate (`.usdc`, magic ``PXR-USDC``), text files `.usda`. pxr is slow
+to import, so it is imported inside the functions only.
 
 Linear curves need at least 2 points each: a bald root (1-point strand) cannot be stored.
 
-Measured on the shared 2-core dev machine (quiet – while the training job runs), 30,000
-strands × 100 points (3 M points): `dumps` 0.4–0.9 s for 36 MB of crate (pxr's export
-itself is about 0.28 s of it), `loads` 0.06–0.11 s; text (`binary=False`) takes about 10 s
-each way for 163 MB: USDA is for debugging, not for serving.
+Text (`binary=False`) is many times larger and slower than crate: USDA is for debugging,
+not for serving (docs/BENCHMARKS.md, "Format writers and readers").
 """
 
 from __future__ import annotations
