@@ -116,8 +116,8 @@ class Settings(BaseSettings):
         le=1 << 34,
         description="Decode budget of one image, bytes: width × height × channels × bytes "
         "per sample from its header, checked before decoding; 413 `decode_too_costly` "
-        "(default: an 8-bit RGBA at the pixel limit, whose decode peaks at about +0.5 GB "
-        "RSS, four at once +1.0 GB: `python -m bench.decode_memory`).",
+        "(default: an 8-bit RGBA at the pixel limit; what its decode costs in memory: "
+        "docs/BENCHMARKS.md, `python -m bench.decode_memory`).",
     )
     max_decodes: int = Field(
         2, ge=1, le=64, description="Images decoded at once; more wait (bounds peak memory)."
