@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def sha256(path: str | Path) -> str:
-    """Hex sha256 digest of a file, read in 1 MiB blocks (about 0.2 s for 71 MB)."""
+    """Hex sha256 digest of a file, read in 1 MiB blocks."""
     h = hashlib.sha256()
     with Path(path).open("rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

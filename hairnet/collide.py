@@ -86,7 +86,7 @@ def push_rows(y, col, margin, first, depth):
     The vectorised form of `outside` + `push_inside` for a strand held as rows: one
     branch-free pass per ellipsoid over all points finds the deepest n² − scale² into
     depth, and only the points it marks (n² < scale², the test of `outside`) go through
-    `push_inside` (measured per 30K strands: `outside` point by point 48 ms, this 6 ms).
+    `push_inside` (several times faster than calling `outside` point by point).
     y : (3, p) float64 metres, x, y, z rows; col : (K, 10) from `colliders`;
     depth : (p,) float64 scratch
     """

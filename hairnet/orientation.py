@@ -77,7 +77,8 @@ _LABEL_OF_RED = _label_of_red()
 def from_bgr8(bgr: np.ndarray) -> np.ndarray:
     """Inverse of `to_bgr8`; the label is snapped to {0, 0.5, 1} and ch0–1 zeroed off hair.
 
-    Table lookups on the uint8 values: on the request path, 0.75 ms for 256², not 2.4 ms.
+    Table lookups on the uint8 values, not float arithmetic per pixel: it is on the
+    request path.
     bgr : (H, W, 3) uint8
     returns : (3, H, W) float32
     """

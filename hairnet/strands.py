@@ -73,7 +73,7 @@ def smooth(strands: np.ndarray, sigma: float, keep_root: bool = True) -> np.ndar
 
     Point reflection (2·p_end − p_mirror) keeps each end's tangent, so a smoothed strand
     neither shrinks toward its middle nor bends at the tip. One OpenCV filter over the
-    strands as an image of n rows: about 0.05 s for 30K strands × 100 points.
+    strands as an image of n rows.
 
     strands : (n, p, 3) float, metres
     sigma : standard deviation in points (0 returns a copy)

@@ -2,7 +2,7 @@
 
 uvicorn (0.57) with httptools, the parser `uvicorn[standard]` installs, limits neither the
 size nor the number of header fields nor the time a client takes to send them: a 200 MB
-header was read whole (+361 MB RSS), and a connection that sends its head a byte at a time
+header was read whole, and a connection that sends its head a byte at a time
 is kept for ever (its keep-alive timer runs only between requests). `GuardedHttpTools`
 adds, per connection:
 

@@ -93,8 +93,8 @@ def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     points : (m, 3) float, m ≥ 1
     returns : lo (3,), hi (3,), same dtype as points
 
-    `points.min(axis=0)` on a (3 M, 3) array takes about 270 ms here (a strided reduction);
-    reducing rows of 64 points first takes about 15 ms.
+    `points.min(axis=0)` on a (m, 3) array is a strided reduction, many times slower than
+    reducing rows of 64 points first, as done here.
     """
     flat = np.ascontiguousarray(points).reshape(-1, 3)
     head = len(flat) // 64 * 64

@@ -17,7 +17,7 @@ def dumps_json(content: object) -> bytes:
     return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
-ARRAY_PIECE_VALUES = 1 << 16  # floats serialised in one call: ~2 ms holding the GIL
+ARRAY_PIECE_VALUES = 1 << 16  # floats serialised in one call, holding the GIL
 PIECE_BYTES = 1 << 21  # pieces of about this size are sent one after another
 _TOKEN = "@@hairnet-array-{}@@"
 

@@ -7,7 +7,7 @@ For tests and local development before (or without) the trained `models/hairnet-
     HAIRNET_MODEL_DIR=/tmp/hairnet-dev uvicorn service.app:app
 
 The graphs are built with `onnx.helper` (onnx is a dev/train dependency, imported here
-only). They are cheap (about 0.3 ms per image at 1K strands) but real functions of their
+only). They are cheap but real functions of their
 inputs, so different images give different latents and strands:
 
 - encoder: 32×32 average pooling → (N, 192) → dense → tanh → z (N, 512)

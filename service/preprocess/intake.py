@@ -16,9 +16,7 @@ Order of checks (each failure its own `errors` class):
 5. the EXIF orientation is applied; greyscale, palette, 16-bit, CMYK become RGB; an alpha
    channel is composited over white (a cut-out portrait then shows a plain background).
    16-bit samples and alpha are converted in row bands with integer arithmetic: no
-   full-size float copy (a 40 MP RGBA PNG once took 1.5 GB and 6.8 s that way).
-
-Decoding a 512×512 JPEG takes about 2 ms.
+   full-size float copy (a 40 MP RGBA PNG once took gigabytes and seconds that way).
 """
 
 from __future__ import annotations

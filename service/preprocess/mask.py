@@ -183,7 +183,7 @@ def texture_index(grey: np.ndarray, bins: int, sigma: float) -> np.ndarray:
     Axes: the structure tensor's coherence ((λ1 − λ2) / (λ1 + λ2), 0 isotropic … 1 one
     direction) and its log energy (log(1 + λ1 + λ2), scaled to the image's own
     maximum). Hair is strongly oriented *and* textured; skin is smooth, flat backdrops
-    have no energy, most clothes are less oriented. About 1 ms at 256².
+    have no energy, most clothes are less oriented.
 
     grey : (N, N) uint8; sigma : tensor window, px
     """

@@ -21,7 +21,7 @@ drawing of the strands (it helps on noisy photos, and costs a full pass). Pixels
 Angles here are φ of SPEC §5: radians in [0, π), counter-clockwise from image +x with image
 y pointing *up* (`hairnet.orientation.direction_angle` of an image-space vector).
 
-Cost: per orientation about 1.5 ms of CPU on a 300×300 box (one complex inverse DFT).
+Cost: one complex inverse DFT per orientation.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ class PreprocessSettings:
     target : (tx, ty, tz) metres, where the head is placed in the SPEC view
     max_roll_deg : roll kept in the view (the training range); the rest rotates the crop
     min_detection_score, min_landmark_score : face acceptance thresholds
-    refine_landmarks : run the face mesh again on its own ROI (≈ 7 ms, steadier pose)
+    refine_landmarks : run the face mesh again on its own ROI (a second pass, steadier pose)
     use_haar : try the Haar cascade when BlazeFace finds no face
     face_parsing : optional pluggable model (mask source b)
     default_mask : tuning of the built-in hair mask (source c)

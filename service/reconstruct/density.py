@@ -104,8 +104,7 @@ def _even_subset(n_valid: int, n: int) -> np.ndarray:
 class GridCache:
     """`StrandGrid`s for one bust and scalp, computed once per strand count (LRU).
 
-    Computing a 174×174 grid's roots takes about 10 ms; the cache keeps the 64 most
-    recent counts (a 30K grid is 0.7 MB).
+    The cache keeps the 64 most recent counts.
     """
 
     def __init__(self, bust: Bust, scalp: Scalp, size: int = 64):
@@ -175,7 +174,7 @@ def upsample(features: np.ndarray, height: int, width: int) -> np.ndarray:
 
     Separable: the (32, W) product on the columns as one matrix product over all rows of
     all channels, then the (H, 32) one on the rows as a batched product that writes the C
-    order directly. 7.7 ms to 174² for C = 256 on 2 cores (an einsum took 25 ms).
+    order directly (several times faster than one einsum).
 
     features : (N, C, h, w) float32
     returns : (N, C, height, width) float32, C order

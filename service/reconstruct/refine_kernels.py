@@ -1,15 +1,14 @@
 """The compiled reconstruction loop (numba): network output → final strands, one strand at a
 time.
 
-In numpy the same steps made about 30 full passes over the (n, 100, 3) arrays and took
-about 1.1 s for 30K strands. Here each strand is loaded into a few small coordinate-major
-buffers ((3, p): x, y, z rows) that stay in the L1 cache, and gathered from the strand
-decoder's layout 16 strands at a time (a strand alone is a column of that layout, 400
-reads far apart). Numba's compiler vectorises little of it (indexing 2-D buffers defeats
-its loop vectoriser, as checked in the assembly), so it runs as scalar code at about
-60 ns a point. The maths is the one of `service.reconstruct.refine` (docstrings there);
-tests compare the result with the numpy references in `hairnet.strands` and
-`hairnet.bust`.
+In numpy the same steps made about 30 full passes over the (n, 100, 3) arrays. Here each
+strand is loaded into a few small coordinate-major buffers ((3, p): x, y, z rows) that
+stay in the L1 cache, and gathered from the strand decoder's layout 16 strands at a time
+(a strand alone is a column of that layout, 400 reads far apart). Numba's compiler
+vectorises little of it (indexing 2-D buffers defeats its loop vectoriser, as checked in
+the assembly), so it runs as scalar code. The maths is the one of
+`service.reconstruct.refine` (docstrings there); tests compare the result with the numpy
+references in `hairnet.strands` and `hairnet.bust`.
 
 Every function releases the GIL (`nogil`), so `refine.reconstruct` can run slices of the
 strands in threads without numba's own threading layer, which must not be entered from
