@@ -73,7 +73,7 @@ def test_web_page_served_when_built(make_client, tmp_path):
     with make_client(static_dir=tmp_path) as c:
         r = c.get("/")
         assert r.status_code == 200 and "HairNet" in r.text
-        assert c.get("/healthz").json() == {"status": "ok"}  # routes win over the mount
+        assert validated(c.get("/healthz"), Health) == {"status": "ok"}  # routes win over the mount
         assert_error(c.get("/missing.js"), 404, "not_found")
 
 

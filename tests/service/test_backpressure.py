@@ -7,7 +7,8 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-from tests.service.svc_helpers import assert_error, upload
+from service.schemas import Readiness
+from tests.service.svc_helpers import assert_error, upload, validated
 
 
 def slow(runtime, seconds: float, fail_when=None, slept: threading.Event | None = None):
@@ -120,8 +121,7 @@ def test_draining_refuses_new_work(make_client, orientation_png):
             r = c.post("/reconstruct", **upload(orientation_png))
             assert_error(r, 503, "shutting_down", "the server is shutting down")
             assert r.headers["retry-after"] == "2"
-            ready = c.get("/readyz")
-            assert ready.status_code == 503 and ready.json()["status"] == "draining"
+            assert validated(c.get("/readyz"), Readiness, 503)["status"] == "draining"
             assert c.get("/healthz").status_code == 200
         finally:
             runtime.draining = False
@@ -135,6 +135,6 @@ def test_not_ready_gives_503(make_client):
             assert_error(
                 c.get("/v1/model"), 503, "not_ready", "the model is still loading; retry shortly"
             )
-            assert c.get("/readyz").json()["status"] == "loading"
+            assert validated(c.get("/readyz"), Readiness, 503)["status"] == "loading"
         finally:
             runtime.ready = True
