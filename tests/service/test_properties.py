@@ -8,8 +8,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from service.schemas import FORMAT_NAMES
-from tests.service.svc_helpers import orientation_image, png_bytes
+from service.schemas import FORMAT_NAMES, InterpolateResponse, ReconstructResponse
+from tests.service.svc_helpers import orientation_image, png_bytes, validated
 
 GOOD_PNG = png_bytes(orientation_image(3))
 FORMATS = list(FORMAT_NAMES)
@@ -30,12 +30,15 @@ images = st.one_of(
 flags = st.one_of(st.sampled_from(["true", "false", "1", "0", "yes", "off"]), st.text(max_size=5))
 
 
-def check(r) -> None:
+def check(r, model) -> None:
+    """No 5xx; an error in the one error shape; a JSON answer as its response model says."""
     assert r.status_code < 500, (r.status_code, r.text[:300])
     if r.status_code >= 400:
         body = r.json()
         assert set(body) == {"error"} and set(body["error"]) == {"code", "message"}
         assert body["error"]["message"]
+    elif r.headers["content-type"].startswith("application/json"):
+        validated(r, model)
 
 
 RELAXED = settings(
@@ -62,7 +65,7 @@ def test_reconstruct_never_5xx(client, image, strands, fmt, refine, debug, kind,
     r = client.post(
         "/reconstruct", files={"image": (filename or "x", image, ctype or None)}, data=data
     )
-    check(r)
+    check(r, ReconstructResponse)
 
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1, 1))
@@ -98,7 +101,7 @@ bodies = st.fixed_dictionaries(
 def test_interpolate_never_5xx(client, body):
     text = json.dumps(body, allow_nan=True)
     r = client.post("/interpolate", content=text, headers={"content-type": "application/json"})
-    check(r)
+    check(r, InterpolateResponse)
 
 
 @RELAXED
@@ -115,8 +118,9 @@ def test_interpolate_never_5xx(client, body):
     ),
 )
 def test_raw_bodies_never_5xx(client, raw, ctype):
-    for path in ("/reconstruct", "/interpolate"):
-        check(client.post(path, content=raw, headers={"content-type": ctype}))
+    answers = {"/reconstruct": ReconstructResponse, "/interpolate": InterpolateResponse}
+    for path, model in answers.items():
+        check(client.post(path, content=raw, headers={"content-type": ctype}), model)
 
 
 def test_random_latents_decode(client):
