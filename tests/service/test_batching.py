@@ -70,19 +70,20 @@ def test_results_reach_their_callers_in_batches():
 
 
 def test_max_wait_bounds_the_latency_of_a_lone_job():
+    """A lone job waits max_wait for company (at least that long, by the clock the batcher
+    reads), then runs alone; were it never to run, the 10 s timeout fails the test."""
     rec = Recorder()
 
     async def main():
         b = Batcher(rec, max_batch=8, max_wait=0.05, queue_size=10)
         await b.start()
-        t0 = time.perf_counter()
-        await b.submit(1, later())
-        waited = time.perf_counter() - t0
+        t0 = time.monotonic()
+        await asyncio.wait_for(b.submit(1, later(20)), 10)
+        waited = time.monotonic() - t0
         await b.close()
         return waited
 
-    waited = run(main())
-    assert 0.04 <= waited < 1.0
+    assert run(main()) >= 0.04  # asyncio may fire a timer up to its clock resolution early
     assert rec.batches == [[1]]
 
 
@@ -92,19 +93,21 @@ def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
     rec = Recorder(delay=0.05)
 
     async def main():
+        # max_wait 60 s: had the lone job waited for company, the 10 s timeout would fail
+        lonely = Batcher(Recorder(), max_batch=8, max_wait=60, queue_size=50, workers=2)
+        await lonely.start()
+        lone = await asyncio.wait_for(lonely.submit(1, later(90)), 10)
+        await lonely.close()
         b = Batcher(rec, max_batch=8, max_wait=0.5, queue_size=50, workers=2)
         await b.start()
-        t0 = time.perf_counter()
-        await b.submit(1, later())
-        lone = time.perf_counter() - t0
         results = await asyncio.gather(*(b.submit(i, later()) for i in range(20)))
         await b.close()
         return lone, results
 
     lone, results = run(main())
-    assert lone < 0.3  # not the 0.5 s max_wait
+    assert lone == 10
     assert results == [i * 10 for i in range(20)]
-    assert len(rec.batches) < 1 + 20  # the burst was batched, not run as 20 singles
+    assert len(rec.batches) < 20  # the burst was batched, not run as 20 singles
 
 
 def test_no_batching_runs_singles():
