@@ -14,19 +14,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from svc_helpers import assert_error, upload
 
 from service.flow import prepare
 from service.preprocess import intake
+from service.schemas import ReconstructResponse
+from tests.harness import wait_until
+from tests.service.svc_helpers import assert_error, upload, validated
 
 Z = [0.0] * 512
-
-
-def wait_for(predicate, timeout: float = 30.0) -> None:
-    t_end = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < t_end, "condition not reached"
-        time.sleep(0.01)
 
 
 def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_png, monkeypatch):
@@ -54,7 +49,7 @@ def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_p
             assert int(r.headers["retry-after"]) >= 1
         finally:
             release.set()
-        wait_for(lambda: admission.active == 0)
+        wait_until(lambda: admission.active == 0, 30, "the slot freed")
         monkeypatch.setattr(prepare, "prepare_job", inner)
         r = c.post("/reconstruct", **upload(orientation_png, strands=10, format="data"))
         assert r.status_code == 200
@@ -90,24 +85,28 @@ def test_retry_after_follows_the_measured_rate():
     first.drop()
 
 
-def test_idle_time_does_not_lower_the_rate():
-    from service.admission import Admission
+def test_idle_time_does_not_lower_the_rate(monkeypatch):
+    """On a test clock: five requests of 20 ms of work, each followed by 100 ms idle."""
+    from types import SimpleNamespace
 
-    a = Admission(capacity=10, timeout_s=30, retry_after_s=1)
+    from service import admission
+
+    clock = SimpleNamespace(now=1000.0)
+    monkeypatch.setattr(admission, "time", SimpleNamespace(monotonic=lambda: clock.now))
+    a = admission.Admission(capacity=10, timeout_s=30, retry_after_s=1)
     for _ in range(5):
         t = a.admit()
-        time.sleep(0.02)  # 20 ms of work ...
+        clock.now += 0.02  # 20 ms of work ...
         t.drop()
-        time.sleep(0.1)  # ... then 100 ms idle
-    rate = a.rate()
-    assert rate is not None and rate > 15, rate  # about 50/s of busy time, not 8/s
+        clock.now += 0.1  # ... then 100 ms idle
+    # 4 intervals over 80 ms of busy time: 50/s (over the 0.52 s of wall time, 8/s)
+    assert a.rate() == pytest.approx(50.0)
 
 
 def test_json_answers_are_written_in_pieces(make_client, orientation_png):
     with make_client() as c:
         r = c.post("/reconstruct", **upload(orientation_png, strands=3000))
-        assert r.status_code == 200
-        body = r.json()
+        body = validated(r, ReconstructResponse)
         assert len(body["strands"]) == 3000 and len(body["strands"][0]) == 100
         assert int(r.headers["content-length"]) == len(r.content)
 
@@ -211,7 +210,7 @@ def test_16_bit_png_decodes_without_float64(monkeypatch):
 
 
 def test_decode_cost_from_the_header():
-    from bad_inputs import png_rgba16
+    from tests.service.bad_inputs import png_rgba16
 
     data = png_rgba16(100)
     assert intake.decode_cost(data, "PNG", (100, 100)) == (100 * 100 * 8, 4, 2)
