@@ -39,7 +39,6 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
 
@@ -275,11 +274,9 @@ def hostile(url: str) -> None:
     """The bad-input catalogue, slow heads and an oversized header while /healthz is
     polled."""
     import socket
-    import sys
 
     import httpx
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "service"))
     from tests.service.bad_inputs import cases
 
     host, port = url.removeprefix("http://").split(":")
