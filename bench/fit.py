@@ -5,7 +5,7 @@
 For every photo (JPEG/PNG) in --photos: the service's preprocessing (its own
 orientation image and head-pose view), the network at 1K strands, the answer unfitted
 and fitted, and the reprojection of each in that view against the photo's own hair
-region (silhouette IoU, orientation error in degrees: `service.reconstruct.fit.
+region (silhouette IoU, orientation error in degrees: `service.reconstruct.reprojection.
 reprojection`). Then, on the first photo, the latency of the reconstruction stage with
 fit off and on at 1K and 9K strands in the same run (median of -n runs; the fitting
 stage alone in the `fit` column), in process on this machine's cores.
@@ -34,7 +34,7 @@ def main() -> None:
     from service.inference.model import HairNetModel
     from service.inference.strand_jobs import StrandJob, run_batch
     from service.preprocess import preprocess
-    from service.reconstruct import fit
+    from service.reconstruct import fit, reprojection
     from service.reconstruct.density import GridCache
     from service.runtime import Runtime
     from service.settings import Settings
@@ -60,8 +60,8 @@ def main() -> None:
         on = deliver.finish(
             runtime, out, grid, True, deliver.fit_change(runtime, out, grid, target)
         )
-        r_off = fit.reprojection(off, image, view, model.bust)
-        r_on = fit.reprojection(on, image, view, model.bust)
+        r_off = reprojection.reprojection(off, image, view, model.bust)
+        r_on = reprojection.reprojection(on, image, view, model.bust)
         print(
             f"{path.name:24} {r_off['iou']:>8.3f} {r_on['iou']:>8.3f} "
             f"{r_off['orientation_deg']:>8.1f} {r_on['orientation_deg']:>8.1f}"

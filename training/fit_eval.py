@@ -41,7 +41,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
     """
     from service.inference.model import HairNetModel
-    from service.reconstruct import fit, refine
+    from service.reconstruct import fit, refine, reprojection
 
     from .data import ShardDataset
 
@@ -80,7 +80,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
             truth = truth + truth_roots[valid][:, None, :]
             seen = ds.unpack_visibility(h, v).reshape(truth.shape[1], -1).T[valid]
             body = body_depth(view, bust)
-            rep = fit.reprojection(truth, image, view, bust, body)
+            rep = reprojection.reprojection(truth, image, view, bust, body)
             floor["iou"].append(rep["iou"])
             floor["orientation_deg"].append(rep["orientation_deg"])
             for mode in ("off", "on"):
@@ -94,7 +94,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
                 strands = refine.reconstruct(
                     pos, curv, roots, bust, params, phase_seed=valid, cells=valid, shift=shift
                 )
-                rep = fit.reprojection(strands, image, view, bust, body)
+                rep = reprojection.reprojection(strands, image, view, bust, body)
                 dist = np.linalg.norm(strands - truth, axis=-1)
                 out = per[mode]
                 out["iou"].append(rep["iou"])

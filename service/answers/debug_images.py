@@ -10,7 +10,7 @@ import numpy as np
 
 from hairnet import orientation
 
-from ..reconstruct import fit as fitting
+from ..reconstruct import reprojection
 
 if TYPE_CHECKING:
     from ..flow.prepare import Prepared
@@ -41,10 +41,11 @@ def strand_pngs(hair: np.ndarray, prepared: Prepared) -> dict[str, bytes]:
     colours = cv2.resize(
         pp_debug.orientation_colour(prepared.image), (big, big), interpolation=cv2.INTER_NEAREST
     )
-    out = {"strands_over_input": pp_debug.png(fitting.draw_over(colours // 2, hair, prepared.view))}
+    over_input = reprojection.draw_over(colours // 2, hair, prepared.view)
+    out = {"strands_over_input": pp_debug.png(over_input)}
     if prepared.crop is not None:
         photo = cv2.resize(prepared.crop, (big, big), interpolation=cv2.INTER_LINEAR)
-        out["strands_over_photo"] = pp_debug.png(fitting.draw_over(photo, hair, prepared.view))
+        out["strands_over_photo"] = pp_debug.png(reprojection.draw_over(photo, hair, prepared.view))
     return out
 
 

@@ -23,7 +23,7 @@ from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, View, camera_matrix
 from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY
 
-from . import fit_kernels
+from . import camera_kernels
 
 SIZE = 64
 # (low, high) of each view parameter: SPEC §4's random views with slack
@@ -62,7 +62,7 @@ FACE_WEIGHT = 0.5
 def _render(view: View, ell: np.ndarray) -> np.ndarray:
     """(2·SIZE²,) float32: bust silhouette, then the face's front half."""
     out = np.empty((2, SIZE, SIZE), np.float32)
-    fit_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, SIZE, out)
+    camera_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, SIZE, out)
     return out.ravel()
 
 

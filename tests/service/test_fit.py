@@ -12,6 +12,7 @@ from hairnet.camera import View
 from hairnet.render import body_depth
 from hairnet.scalp import grid_scalp
 from service.reconstruct import fit, refine
+from service.reconstruct import reprojection as rp
 from service.schemas import InterpolateResponse, ReconstructResponse
 from tests.service.svc_helpers import assert_error, png_bytes, upload, validated
 
@@ -44,7 +45,7 @@ def hair():
 def _input(strands, view=VIEW) -> np.ndarray:
     """The SPEC §5 input of strands: rendered hair (and its directions) over the bust."""
     body = body_depth(view, BUST)
-    region, phi = fit.render_hair(strands, view, BUST, body)
+    region, phi = rp.render_hair(strands, view, BUST, body)
     phi = orientation.smooth_directions(phi, (phi != 0).astype(np.float32), 1.0)
     label = np.where(region, 1.0, np.where(np.isfinite(body), 0.5, 0.0))
     return orientation.encode(phi, label)
@@ -72,12 +73,12 @@ def test_cut_region_shortens_the_strands_that_left_it(hair):
     gone = rows & (image[2] == 1.0)
     cut[:2, gone] = 0.0
     cut[2, gone] = 0.0
-    before = fit.reprojection(_final(strands, cells, cut, fitted=False), cut, VIEW, BUST)
+    before = rp.reprojection(_final(strands, cells, cut, fitted=False), cut, VIEW, BUST)
     answer = _final(strands, cells, cut)
-    after = fit.reprojection(answer, cut, VIEW, BUST)
+    after = rp.reprojection(answer, cut, VIEW, BUST)
     assert after["iou"] > before["iou"] + 0.1, (before, after)
-    drawn, _ = fit.render_hair(answer, VIEW, BUST)
-    unfitted, _ = fit.render_hair(_final(strands, cells, cut, fitted=False), VIEW, BUST)
+    drawn, _ = rp.render_hair(answer, VIEW, BUST)
+    unfitted, _ = rp.render_hair(_final(strands, cells, cut, fitted=False), VIEW, BUST)
     # strands hidden behind the cut ones keep the network's shape and show through there
     assert (drawn & gone).sum() < 0.6 * (unfitted & gone).sum()
 
@@ -85,9 +86,9 @@ def test_cut_region_shortens_the_strands_that_left_it(hair):
 def test_mirrored_input_turns_the_sweep(hair):
     strands, cells = hair
     mirrored = _mirror(_input(strands))
-    before = fit.reprojection(_final(strands, cells, mirrored, fitted=False), mirrored, VIEW, BUST)
+    before = rp.reprojection(_final(strands, cells, mirrored, fitted=False), mirrored, VIEW, BUST)
     answer = _final(strands, cells, mirrored)
-    after = fit.reprojection(answer, mirrored, VIEW, BUST)
+    after = rp.reprojection(answer, mirrored, VIEW, BUST)
     assert after["orientation_deg"] < before["orientation_deg"] - 5, (before, after)
     assert after["iou"] > before["iou"], (before, after)
     # the visible strands now sweep toward −x, as the mirrored picture does
@@ -135,8 +136,8 @@ def test_dense_grid_uses_guides_and_moves_everything_near_them(hair):
     plan = fit.plan_guides(96, 96, dcells, fit.FitParams())
     assert 800 < len(plan.strands) < 1024
     out = fit.fit_strands(dstrands, 96, 96, dcells, image, VIEW, BUST)
-    before = fit.reprojection(dstrands, image, VIEW, BUST)["orientation_deg"]
-    assert fit.reprojection(out, image, VIEW, BUST)["orientation_deg"] < before - 5
+    before = rp.reprojection(dstrands, image, VIEW, BUST)["orientation_deg"]
+    assert rp.reprojection(out, image, VIEW, BUST)["orientation_deg"] < before - 5
 
 
 def test_fitted_answer_is_outside_the_bust(hair):
@@ -236,7 +237,7 @@ def test_overlay_draws_only_what_the_camera_sees():
     px, _ = project(strands.reshape(-1, 3).astype(np.float64), VIEW)
     inside = (np.abs(px[:, 0] - col) < 4) & (np.abs(px[:, 1] - row) < 4)
     assert inside.any()  # some strand passes behind the face: the case is real
-    drawn = fit.draw_over(np.zeros((256, 256, 3), np.uint8), strands, VIEW, bust=BUST)
+    drawn = rp.draw_over(np.zeros((256, 256, 3), np.uint8), strands, VIEW, bust=BUST)
     assert drawn.any(axis=-1).sum() > 300  # what shows beside the head and neck is drawn
     assert not drawn[box].any()
 
@@ -255,7 +256,7 @@ def test_hair_drawn_outside_a_tighter_region_is_pulled_in(hair):
     shrunk = image.copy()
     shrunk[:, gone] = 0.0  # background: nothing seen there
     drawn = [
-        fit.render_hair(_final(strands, cells, shrunk, fitted), VIEW, BUST)[0]
+        rp.render_hair(_final(strands, cells, shrunk, fitted), VIEW, BUST)[0]
         for fitted in (False, True)
     ]
     kept = (shrunk[2] == 1.0).astype(np.uint8)
@@ -279,7 +280,7 @@ def test_outline_short_of_a_wider_region_is_pushed_out(hair):
     widened[:2, band] = image[:2].reshape(2, -1).mean(axis=1)[:, None]  # some direction
     widened[2, band] = 1.0
     drawn = [
-        fit.render_hair(_final(strands, cells, widened, fitted), VIEW, BUST)[0]
+        rp.render_hair(_final(strands, cells, widened, fitted), VIEW, BUST)[0]
         for fitted in (False, True)
     ]
     before, after = int((drawn[0] & band).sum()), int((drawn[1] & band).sum())

@@ -1,0 +1,148 @@
+"""Compiled loops (numba) for strands seen through the SPEC camera: projection, the
+strands' depth buffer, occlusion by the bust, moving points in front of it, and the bust's
+own silhouette.
+
+Images are 256×256 SPEC frames, pixels (col, row) with row 0 at the top and pixel centres
+at integer + 0.5 (`hairnet.camera`). Every function releases the GIL.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hairnet.collide import bust_spaces, first_hit
+
+MAX_SUBSTEPS = 64  # samples of one segment in the depth buffer (a segment ≤ 45 px)
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def project_points(points, cam, focal, half, px, depth):
+    """World points through the SPEC camera (`hairnet.camera.project`).
+
+    points : (m, p, 3) float32 metres; cam : (3, 4) float64 [R | t]
+    writes px : (m, p, 2) float64 (col, row); depth : (m, p) float64 metres in front
+    """
+    m, p = points.shape[0], points.shape[1]
+    for i in range(m):
+        for j in range(p):
+            x, y, z = points[i, j, 0], points[i, j, 1], points[i, j, 2]
+            cx = cam[0, 0] * x + cam[0, 1] * y + cam[0, 2] * z + cam[0, 3]
+            cy = cam[1, 0] * x + cam[1, 1] * y + cam[1, 2] * z + cam[1, 3]
+            d = -(cam[2, 0] * x + cam[2, 1] * y + cam[2, 2] * z + cam[2, 3])
+            depth[i, j] = d
+            inv = focal / max(d, 1e-6)
+            px[i, j, 0] = half + cx * inv
+            px[i, j, 1] = half - cy * inv
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def rasterise(px, depth, spacing, zbuf, dcol, drow):
+    """Depth buffer of polylines: each segment sampled at ≤ `spacing` px, the nearest
+    sample wins its pixel and leaves there its segment's 2D vector.
+
+    px : (m, p, 2) float64; depth : (m, p) float64 metres; spacing : pixels
+    zbuf : (S, S) float64, inf where empty, updated; dcol, drow : (S, S) float32, updated
+    """
+    size = zbuf.shape[0]
+    m, p = depth.shape
+    for i in range(m):
+        for j in range(p - 1):
+            c0, r0, d0 = px[i, j, 0], px[i, j, 1], depth[i, j]
+            ec, er, ed = px[i, j + 1, 0] - c0, px[i, j + 1, 1] - r0, depth[i, j + 1] - d0
+            if d0 <= 0 and d0 + ed <= 0:
+                continue
+            n = min(max(int(math.ceil(max(abs(ec), abs(er)) / spacing)), 1), MAX_SUBSTEPS)
+            for s in range(n):
+                f = (s + 0.5) / n
+                d = d0 + ed * f
+                col = int(math.floor(c0 + ec * f))
+                row = int(math.floor(r0 + er * f))
+                if (d > 0) & (col >= 0) & (col < size) & (row >= 0) & (row < size):
+                    if d < zbuf[row, col]:
+                        zbuf[row, col] = d
+                        dcol[row, col] = ec
+                        drow[row, col] = er
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def visible_points(points, px, depth, zbuf, cam, ell, tol, top_tol, out, top):
+    """SPEC §4 visibility: in the image, and no deeper than `tol` behind the nearest of
+    the hair (`zbuf` at the point's pixel) and the bust along the point's own ray; the
+    top layer: visible and no deeper than `top_tol` behind the nearest hair.
+
+    points : (m, p, 3) float32 metres; px, depth : their projection; zbuf : (S, S)
+    ell : (K, 6) float64 bust ellipsoids; writes out, top : (m, p) bool
+    """
+    size = zbuf.shape[0]
+    o, q, cq, inv = bust_spaces(cam, ell)
+    m, p = depth.shape
+    for i in range(m):
+        for j in range(p):
+            col = int(math.floor(px[i, j, 0]))
+            row = int(math.floor(px[i, j, 1]))
+            d = depth[i, j]
+            top[i, j] = False
+            if not ((d > 0) & (col >= 0) & (col < size) & (row >= 0) & (row < size)):
+                out[i, j] = False
+                continue
+            if d > zbuf[row, col] + tol:  # behind other hair: the bust cannot change that
+                out[i, j] = False
+                continue
+            # the first bust hit on the segment camera → point, as a fraction of it
+            vx, vy, vz = points[i, j, 0] - o[0], points[i, j, 1] - o[1], points[i, j, 2] - o[2]
+            first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
+            # depth grows linearly along that segment, from 0 at the camera to d
+            out[i, j] = first >= 1.0 or d <= first * d + tol
+            top[i, j] = out[i, j] and d <= zbuf[row, col] + top_tol
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def before_bust(points, moved, cam, ell, margin):
+    """Every moved point the bust hides (inside it or behind it) brought along its own ray
+    to `margin` metres in front of the bust's first surface: it keeps its pixel.
+
+    points : (m, p, 3) float32 metres, updated; moved : (m, p) bool
+    """
+    o, q, cq, inv = bust_spaces(cam, ell)
+    m, p = moved.shape
+    for i in range(m):
+        for j in range(p):
+            if not moved[i, j]:
+                continue
+            vx, vy, vz = points[i, j, 0] - o[0], points[i, j, 1] - o[1], points[i, j, 2] - o[2]
+            first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
+            if first < 1.0:
+                length = math.sqrt(vx * vx + vy * vy + vz * vz)
+                f = max(first - margin / max(length, 1e-9), 0.0)
+                points[i, j, 0] = o[0] + f * vx
+                points[i, j, 1] = o[1] + f * vy
+                points[i, j, 2] = o[2] + f * vz
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def silhouette(cam, ell, face, focal, size, out):
+    """Where the bust covers the 256-px image, sampled on a size×size grid of pixel
+    centres, and where the front of its face ellipsoid is what is seen.
+
+    cam : (3, 4) float64; ell : (K, 6) float64; face : index of the face ellipsoid
+    writes out : (2, size, size) float32 0 / 1: [0] bust, [1] front half of the face
+    """
+    o, q, cq, inv = bust_spaces(cam, ell)
+    scale = 256.0 / size
+    for r in range(size):
+        for c in range(size):
+            ux = ((c + 0.5) * scale - 128.0) / focal
+            uy = -((r + 0.5) * scale - 128.0) / focal
+            wx = ux * cam[0, 0] + uy * cam[1, 0] - cam[2, 0]  # R^T (ux, uy, −1)
+            wy = ux * cam[0, 1] + uy * cam[1, 1] - cam[2, 1]
+            wz = ux * cam[0, 2] + uy * cam[1, 2] - cam[2, 2]
+            best, part = first_hit(wx, wy, wz, q, cq, inv, np.inf)
+            out[0, r, c] = 1.0 if part >= 0 else 0.0
+            front = False
+            if part == face:
+                z = o[2] + best * wz
+                front = z > ell[face, 2] + 0.3 * ell[face, 5]
+            out[1, r, c] = 1.0 if front else 0.0
