@@ -11,7 +11,6 @@ from hairnet.strands import smooth
 
 from . import camera_kernels as ck
 from .fit_params import FitParams
-from .visibility import Seen, seen_in
 
 
 def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -29,7 +28,8 @@ def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _move_at_depth(
     strands: np.ndarray,
-    v: Seen,
+    px: np.ndarray,
+    depth: np.ndarray,
     cam: np.ndarray,
     bust: Bust,
     move: np.ndarray,
@@ -37,13 +37,14 @@ def _move_at_depth(
     to_row: np.ndarray,
     params: FitParams,
 ) -> np.ndarray:
-    """The points where `move` (m, p) moved to pixel (to_col, to_row) at their own camera
-    depth, forward along their ray where that would put them inside the bust; their
-    neighbours along the strand follow by the move smoothed (σ = `pull_sigma` points)."""
+    """The points (projected at px (m, p, 2), camera depth (m, p)) where `move` (m, p)
+    moved to pixel (to_col, to_row) at their own camera depth, forward along their ray
+    where that would put them inside the bust; their neighbours along the strand follow
+    by the move smoothed (σ = `pull_sigma` points)."""
     half = IMAGE_SIZE / 2
-    d = v.depth
-    c = np.where(move, to_col, v.px[..., 0])
-    r = np.where(move, to_row, v.px[..., 1])
+    d = depth
+    c = np.where(move, to_col, px[..., 0])
+    r = np.where(move, to_row, px[..., 1])
     xc = (c - half) * d / FOCAL_PX - cam[0, 3]  # trace_kernels._back_project, vectorised
     yc = -(r - half) * d / FOCAL_PX - cam[1, 3]
     zc = -d - cam[2, 3]
@@ -79,30 +80,43 @@ def to_outline(
     strands : (m, p, 3) float32 metres; hair : (S, S) bool
     returns : (m, p, 3) float32
     """
+    m, p = strands.shape[:2]
     cam = camera_matrix(view)
-    v = seen_in(strands, cam, bust, params.tolerance, params.tolerance, hair_hides=False)
-    col = np.clip(v.px[..., 0].astype(np.int64), 0, IMAGE_SIZE - 1)
-    row = np.clip(v.px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
+    px, depth = np.empty((m, p, 2)), np.empty((m, p))
+    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    col = np.clip(px[..., 0].astype(np.int64), 0, IMAGE_SIZE - 1)
+    row = np.clip(px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
     hc, hr, out_dist = nearest_pixel(hair)
-    pull = v.visible & (out_dist[row, col] > params.pull_slack)
-    to_c, to_r = _toward(v.px, hc[row, col], hr[row, col], params.pull_margin)
+    pull = out_dist[row, col] > params.pull_slack
+    to_c, to_r = _toward(px, hc[row, col], hr[row, col], params.pull_margin)
     push = np.zeros_like(pull)
     if params.push_max > 0:
-        zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)  # v's stays empty: bust-only
+        zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
         scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-        ck.rasterise(v.px, v.depth, 1.0, zbuf, scratch, scratch.copy())
+        ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
         drawn = cv2.morphologyEx(
             np.isfinite(zbuf).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)
         )
         rim = (drawn > 0) & (cv2.erode(drawn, np.ones((3, 3), np.uint8)) == 0)
         ec, er, in_dist = nearest_pixel(~hair)
         depth_in = in_dist[row, col]
-        push = v.visible & rim[row, col] & (depth_in > params.pull_slack)
-        push &= depth_in <= params.push_max
-        pc, pr = _toward(v.px, ec[row, col], er[row, col], -params.pull_margin)
+        push = rim[row, col] & (depth_in > params.pull_slack) & (depth_in <= params.push_max)
+        pc, pr = _toward(px, ec[row, col], er[row, col], -params.pull_margin)
         to_c, to_r = np.where(push, pc, to_c), np.where(push, pr, to_r)
     move = pull | push
     move[:, 0] = False
     if not move.any():
         return strands
-    return _move_at_depth(strands, v, cam, bust, move, to_c, to_r, params)
+    # of those, the ones the bust does not hide (every layer of hair counts), tested alone
+    at = np.nonzero(move)
+    seen, top = np.empty((1, len(at[0])), np.bool_), np.empty((1, len(at[0])), np.bool_)
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    ck.visible_points(
+        np.ascontiguousarray(strands[at][None]), np.ascontiguousarray(px[at][None]),
+        np.ascontiguousarray(depth[at][None]), np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf),
+        cam, ell, params.tolerance, params.tolerance, seen, top,
+    )  # fmt: skip
+    move[at] = seen[0]
+    if not move.any():
+        return strands
+    return _move_at_depth(strands, px, depth, cam, bust, move, to_c, to_r, params)
