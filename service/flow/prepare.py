@@ -111,11 +111,11 @@ def _photo_crop(data: bytes, crop: np.ndarray, s) -> np.ndarray:
     (`HeadPose.crop`, full-resolution photo px → SPEC px) on the decoded photo."""
     import cv2
 
-    from ..preprocess import face, intake
+    from ..preprocess import affine, intake
 
     decoded = intake.decode_image(data, s.limits, s.max_work_pixels)
     to_spec = crop @ np.diag([1.0 / decoded.scale, 1.0 / decoded.scale, 1.0])
-    rgb = face.warp(decoded.rgb, to_spec, (IMAGE_SIZE, IMAGE_SIZE), border_value=(0, 0, 0))
+    rgb = affine.warp(decoded.rgb, to_spec, (IMAGE_SIZE, IMAGE_SIZE), border_value=(0, 0, 0))
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
 
 

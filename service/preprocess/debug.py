@@ -21,7 +21,7 @@ import numpy as np
 
 from hairnet.orientation import LABEL_BODY, LABEL_HAIR, decode, to_bgr8
 
-from . import face
+from . import affine, face
 
 
 def png(image: np.ndarray, level: int = 1) -> bytes:
@@ -123,9 +123,9 @@ def render_all(
     h, w = rgb.shape[:2]
     colour = orientation_colour(image)
     size = (w, h)
-    colour_photo = face.warp(colour, photo_from_spec, size, cv2.INTER_NEAREST)
+    colour_photo = affine.warp(colour, photo_from_spec, size, cv2.INTER_NEAREST)
     body = bust.astype(np.uint8)
-    body_photo = face.warp(body, photo_from_spec, size, cv2.INTER_NEAREST) > 0
+    body_photo = affine.warp(body, photo_from_spec, size, cv2.INTER_NEAREST) > 0
     big = cv2.resize(colour, (512, 512), interpolation=cv2.INTER_NEAREST)
     return {
         "mask": png(hair_mask.astype(np.uint8) * 255),

@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import errors, face, models
+from . import affine, errors, face, models
 
 SELFIE_SIZE = 256
 
@@ -375,7 +375,7 @@ class FaceParsingModel:
         up = (top - chin) / max(height, 1e-9)
         centre = 0.5 * (chin + top) + self.centre_shift * height * up
         angle = math.atan2(up[0], -up[1])  # the crop's +y (down) is −up
-        return face.roi_affine(centre, self.crop_factor * height, angle, self.input_size)
+        return affine.roi_affine(centre, self.crop_factor * height, angle, self.input_size)
 
     def hair_probability(
         self, rgb: np.ndarray, landmarks_xy: np.ndarray, cache: models.SessionCache
@@ -390,7 +390,7 @@ class FaceParsingModel:
         """
         m = self.crop_affine(landmarks_xy)
         s = self.input_size
-        crop = face.warp(rgb, m, (s, s), border_value=(0, 0, 0))
+        crop = affine.warp(rgb, m, (s, s), border_value=(0, 0, 0))
         x = (crop.astype(np.float32) / 255.0 - np.float32(self.mean)) / np.float32(self.std)
         x = x.transpose(2, 0, 1)[None] if self.layout == "NCHW" else x[None]
         sess = cache.get(self.path)

@@ -30,7 +30,7 @@ from hairnet.camera import IMAGE_SIZE, View
 from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, LABEL_HAIR, encode, from_bgr8
 from hairnet.render import body_depth
 
-from . import debug, errors, face, intake, mask, models, orientation_field, pose
+from . import affine, debug, errors, face, intake, mask, models, orientation_field, pose
 
 
 @dataclass(frozen=True)
@@ -180,24 +180,24 @@ def preprocess(
     n = s.analysis_size
     full_to_an = head.crop * (n / IMAGE_SIZE)  # full-resolution px → analysis px
     to_analysis = _compose(full_to_an, np.diag([full_from_work, full_from_work, 1.0])[:2])
-    crop_rgb = face.warp(rgb, to_analysis, (n, n), border_value=(0, 0, 0))
-    valid = face.inside(to_analysis, (n, n), (w, h))
+    crop_rgb = affine.warp(rgb, to_analysis, (n, n), border_value=(0, 0, 0))
+    valid = affine.inside(to_analysis, (n, n), (w, h))
     clock.lap("crop")
 
     if client is not None:
-        soft = face.warp(client.astype(np.float32), full_to_an, (n, n))
+        soft = affine.warp(client.astype(np.float32), full_to_an, (n, n))
         source = "client"
     elif s.face_parsing is not None:
         prob, photo_to_prob = s.face_parsing.hair_probability(rgb, lm_xy, cache)
-        prob_to_analysis = _compose(to_analysis, face.invert_affine(photo_to_prob))
-        soft = face.warp(prob, prob_to_analysis, (n, n)) * valid
+        prob_to_analysis = _compose(to_analysis, affine.invert_affine(photo_to_prob))
+        soft = affine.warp(prob, prob_to_analysis, (n, n)) * valid
         source = "face_parsing"
     else:  # at the 256 frame: the person segmentation's own resolution
         m = IMAGE_SIZE
         small = cv2.resize(crop_rgb, (m, m), interpolation=cv2.INTER_AREA) if n != m else crop_rgb
         valid_m = cv2.resize(valid.astype(np.uint8), (m, m), interpolation=cv2.INTER_NEAREST) > 0
         geometry = mask.FaceGeometry.from_points(
-            face.apply_affine(head.crop, lm_xy * full_from_work), m
+            affine.apply_affine(head.crop, lm_xy * full_from_work), m
         )
         soft = mask.default_hair(small, valid_m, geometry, cache, s.default_mask).hair
         if n != m:
@@ -217,16 +217,16 @@ def preprocess(
     image = encode(phi_256, label)
     clock.lap("label")
 
-    hair_photo = face.warp(soft, face.invert_affine(full_to_an), (full_w, full_h)) > 0.5
+    hair_photo = affine.warp(soft, affine.invert_affine(full_to_an), (full_w, full_h)) > 0.5
     clock.lap("photo_mask")
 
     pngs: dict[str, bytes] = {}
     if debug_images:  # drawn on the working-resolution photo
         hair_work = hair_photo
         if decoded.scale != 1.0:
-            hair_work = face.warp(soft, face.invert_affine(to_analysis), (w, h)) > 0.5
+            hair_work = affine.warp(soft, affine.invert_affine(to_analysis), (w, h)) > 0.5
         spec_to_work = _compose(
-            face.invert_affine(to_analysis), np.diag([n / IMAGE_SIZE, n / IMAGE_SIZE, 1.0])[:2]
+            affine.invert_affine(to_analysis), np.diag([n / IMAGE_SIZE, n / IMAGE_SIZE, 1.0])[:2]
         )
         pngs = debug.render_all(
             rgb, hair_work, image, bust_256, spec_to_work, lm_xy, pose.PNP_INDICES, crop_rgb

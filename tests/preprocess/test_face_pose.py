@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, project
-from service.preprocess import errors, face, pose, preprocess
+from service.preprocess import errors, face, face_detection, pose, preprocess
 
 
 def _iou(a, b) -> float:
@@ -27,8 +27,8 @@ def astro_face(astronaut, cache):
 
 # ---------------------------------------------------------------- detection and landmarks
 def test_blazeface_agrees_with_haar_on_astronaut(astronaut, cache):
-    dets = face.detect_blazeface(astronaut, cache)
-    haar = face.detect_haar(astronaut)
+    dets = face_detection.detect_blazeface(astronaut, cache)
+    haar = face_detection.detect_haar(astronaut)
     assert len(dets) == 1 and dets[0].score > 0.8
     assert len(haar) >= 1
     assert _iou(dets[0].box, haar[0].box) > 0.6  # two independent detectors, one face
@@ -47,7 +47,7 @@ def test_landmarks_are_anatomically_ordered(astro_face):
 
 
 def test_haar_fallback_gives_the_same_landmarks(astronaut, cache, astro_face, monkeypatch):
-    monkeypatch.setattr(face, "detect_blazeface", lambda *a, **k: [])
+    monkeypatch.setattr(face_detection, "detect_blazeface", lambda *a, **k: [])
     found = face.find_face(astronaut, cache)
     assert found is not None and found.detection.source == "haar"
     err = np.linalg.norm(found.landmarks.xy - astro_face.landmarks.xy, axis=1)

@@ -14,8 +14,8 @@ from onnx import TensorProto, helper, numpy_helper
 from service.preprocess import (
     FaceParsingModel,
     PreprocessSettings,
+    affine,
     errors,
-    face,
     models,
     preprocess,
 )
@@ -141,7 +141,7 @@ def test_hair_down_to_the_frame_edge_and_over_the_face(astronaut, cache):
     h, w = m.shape
     ys, xs = np.mgrid[0:h, 0:w]
     centres = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1)
-    spec = face.apply_affine(result.pose.crop, centres).reshape(h, w, 2)
+    spec = affine.apply_affine(result.pose.crop, centres).reshape(h, w, 2)
     frame = (spec >= 0).all(2) & (spec < 256).all(2)  # the part of the photo the network sees
     assert 380 < ys[frame].max() < 400  # the frame ends above the photo's bottom edge
     below_shoulders = painted & frame & (ys > 260)
@@ -263,7 +263,7 @@ def test_face_parsing_adapter(tmp_path, variant):
     rgb, lm, disc = _red_disc_photo()
     prob, photo_to_prob = parser.hair_probability(rgb, lm, models.SessionCache(1))
     assert prob.dtype == np.float32 and prob.shape[0] == prob.shape[1]
-    back = face.warp(prob, face.invert_affine(photo_to_prob), (400, 300)) > 0.5
+    back = affine.warp(prob, affine.invert_affine(photo_to_prob), (400, 300)) > 0.5
     inter, union = (back & disc).sum(), (back | disc).sum()
     coarse = variant.get("downsample") or variant.get("output") == "labels"  # hard 4-px cells
     assert inter / union > (0.7 if coarse else 0.85)
