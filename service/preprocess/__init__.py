@@ -5,9 +5,10 @@ Entry points: `preprocess` (photo bytes, optional mask bytes) and `orientation_u
 `PreprocessError` subclasses carrying `code` and an HTTP `status` (see `errors`).
 """
 
+from .default_mask import DefaultMaskSettings
 from .errors import PreprocessError
+from .face_parsing import FaceParsingModel
 from .intake import IntakeLimits
-from .mask import DefaultMaskSettings, FaceParsingModel
 from .orientation_field import FilterBank
 from .pipeline import PreprocessResult, PreprocessSettings, orientation_upload, preprocess
 

@@ -2,7 +2,7 @@
 
 The default models are the MediaPipe conversions shipped in `models/third_party/mediapipe/`
 (see its NOTICE and `tools/convert_mediapipe/convert.py`); nothing is downloaded. The face
-parsing model is optional and named by the settings (`mask.FaceParsingModel`).
+parsing model is optional and named by the settings (`face_parsing.FaceParsingModel`).
 
 Sessions come from `hairnet.onnx_session` (docs/SPEC.md §10: a fixed intra-op thread count,
 no inter-op parallelism, no spinning).

@@ -30,7 +30,10 @@ from hairnet.camera import IMAGE_SIZE, View
 from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, LABEL_HAIR, encode, from_bgr8
 from hairnet.render import body_depth
 
-from . import affine, debug, errors, face, intake, mask, models, orientation_field, pose
+from . import affine, debug, errors, face, intake, models, orientation_field, pose
+from .default_mask import DefaultMaskSettings, default_hair
+from .face_geometry import FaceGeometry
+from .face_parsing import FaceParsingModel
 
 
 @dataclass(frozen=True)
@@ -66,8 +69,8 @@ class PreprocessSettings:
     min_landmark_score: float = 0.5
     refine_landmarks: bool = True
     use_haar: bool = True
-    face_parsing: mask.FaceParsingModel | None = None
-    default_mask: mask.DefaultMaskSettings = field(default_factory=mask.DefaultMaskSettings)
+    face_parsing: FaceParsingModel | None = None
+    default_mask: DefaultMaskSettings = field(default_factory=DefaultMaskSettings)
     bank: orientation_field.FilterBank = field(default_factory=orientation_field.FilterBank)
     min_confidence: float = 0.35
     smooth_sigma: float = 1.0
@@ -82,8 +85,8 @@ class PreprocessSettings:
 
     @classmethod
     def with_face_parsing(cls, path: str | Path, **parsing: object) -> PreprocessSettings:
-        """Settings whose mask source b is the ONNX model at `path` (see mask.py)."""
-        return cls(face_parsing=mask.FaceParsingModel(Path(path), **parsing))
+        """Settings whose mask source b is the ONNX model at `path` (see face_parsing.py)."""
+        return cls(face_parsing=FaceParsingModel(Path(path), **parsing))
 
 
 @dataclass
@@ -196,10 +199,10 @@ def preprocess(
         m = IMAGE_SIZE
         small = cv2.resize(crop_rgb, (m, m), interpolation=cv2.INTER_AREA) if n != m else crop_rgb
         valid_m = cv2.resize(valid.astype(np.uint8), (m, m), interpolation=cv2.INTER_NEAREST) > 0
-        geometry = mask.FaceGeometry.from_points(
+        geometry = FaceGeometry.from_points(
             affine.apply_affine(head.crop, lm_xy * full_from_work), m
         )
-        soft = mask.default_hair(small, valid_m, geometry, cache, s.default_mask).hair
+        soft = default_hair(small, valid_m, geometry, cache, s.default_mask).hair
         if n != m:
             soft = cv2.resize(soft, (n, n), interpolation=cv2.INTER_LINEAR)
         source = "default"
