@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from service.preprocess import errors, intake
+from service.preprocess import errors, image_header, intake
 
 from .conftest import encode
 
@@ -58,7 +58,7 @@ def test_decodes_each_format(astronaut, fmt):
 
 def test_lossless_webp_header_size(astronaut):
     data = encode(astronaut[:100, :70], "WEBP", lossless=True)
-    assert intake.header_size(data, "WEBP") == (70, 100)
+    assert image_header.header_size(data, "WEBP") == (70, 100)
 
 
 @pytest.mark.parametrize("fmt", ["PNG", "JPEG"])
@@ -159,9 +159,9 @@ def test_huge_header_refused_without_decoding(header, no_decoding):
 def test_header_parsers_match_pillow(astronaut):
     for fmt in ("PNG", "JPEG", "WEBP"):
         img = astronaut[:301, :457]
-        assert intake.header_size(encode(img, fmt), fmt) == (457, 301)
+        assert image_header.header_size(encode(img, fmt), fmt) == (457, 301)
     prog = encode(astronaut[:123, :77], "JPEG", progressive=True)
-    assert intake.header_size(prog, "JPEG") == (77, 123)
+    assert image_header.header_size(prog, "JPEG") == (77, 123)
 
 
 def test_too_small(astronaut):

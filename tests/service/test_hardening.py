@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from service.flow import prepare
-from service.preprocess import intake
+from service.preprocess import colour_modes, image_header, intake
 from service.schemas import ReconstructResponse
 from tests.harness import wait_until
 from tests.service.svc_helpers import assert_error, upload, validated
@@ -169,13 +169,13 @@ def _old_over_white(rgba: np.ndarray) -> np.ndarray:
 def test_alpha_and_16_bit_conversions_match_the_float_formulas():
     rng = np.random.default_rng(0)
     rgba = rng.integers(0, 256, (300, 517, 4), dtype=np.uint8)
-    rgb, alpha = intake._over_white(rgba)
+    rgb, alpha = colour_modes.over_white(rgba)
     diff = np.abs(rgb.astype(int) - _old_over_white(rgba).astype(int))
     assert diff.max() <= 1 and (diff == 0).mean() > 0.99  # float32 rounding at .5
     assert np.array_equal(alpha, rgba[..., 3])
     grey = rng.integers(0, 65536, (301, 203), dtype=np.uint16)
     want = np.clip(np.round(grey.astype(np.float64) * (255.0 / 65535.0)), 0, 255)
-    assert np.array_equal(intake._grey16_to_rgb(grey, 65535)[..., 0], want.astype(np.uint8))
+    assert np.array_equal(colour_modes.grey16_to_rgb(grey, 65535)[..., 0], want.astype(np.uint8))
 
 
 def test_alpha_composite_makes_no_full_size_float_copy():
@@ -183,7 +183,7 @@ def test_alpha_composite_makes_no_full_size_float_copy():
     rgba = np.full((side, side, 4), 128, np.uint8)
     tracemalloc.start()
     try:
-        intake._over_white(rgba)
+        colour_modes.over_white(rgba)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -213,7 +213,7 @@ def test_decode_cost_from_the_header():
     from tests.service.bad_inputs import png_rgba16
 
     data = png_rgba16(100)
-    assert intake.decode_cost(data, "PNG", (100, 100)) == (100 * 100 * 8, 4, 2)
+    assert image_header.decode_cost(data, "PNG", (100, 100)) == (100 * 100 * 8, 4, 2)
     limits = intake.IntakeLimits(max_decode_bytes=100 * 100 * 8 - 1)
     with pytest.raises(intake.errors.DecodeTooCostly, match="the decode budget is 79999"):
         intake.check_bytes(data, limits)
