@@ -10,7 +10,9 @@ from .errors import PreprocessError
 from .face_parsing import FaceParsingModel
 from .intake import IntakeLimits
 from .orientation_field import FilterBank
-from .pipeline import PreprocessResult, PreprocessSettings, orientation_upload, preprocess
+from .orientation_png import orientation_upload
+from .photo_input import PreprocessResult, preprocess
+from .preprocess_settings import PreprocessSettings
 
 __all__ = [
     "DefaultMaskSettings",

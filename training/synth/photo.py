@@ -33,7 +33,7 @@ GROUPS = 12  # strand brightness groups
 @cache
 def _settings():
     # the service's defaults, so that training sees the estimator the service runs
-    from service.preprocess.pipeline import PreprocessSettings
+    from service.preprocess.preprocess_settings import PreprocessSettings
 
     return PreprocessSettings()
 
@@ -101,7 +101,7 @@ def photo_directions(grey: np.ndarray, hair: np.ndarray) -> np.ndarray:
     grey : (N, N) uint8 picture; hair : (N, N) bool region
     returns : (256, 256) float32 φ radians in [0, π) (SPEC §5)
     """
-    from service.preprocess.pipeline import network_directions
+    from service.preprocess.photo_input import network_directions
 
     return network_directions(grey, hair, _settings())
 

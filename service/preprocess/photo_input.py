@@ -1,4 +1,4 @@
-"""The preprocessing entry points: photo → SPEC §5 orientation image, and orientation uploads.
+"""A photo made into the network input: photo → SPEC §5 orientation image (`preprocess`).
 
 `preprocess(image_bytes, mask_bytes=None, settings)` runs, timing each stage:
 
@@ -6,87 +6,35 @@
     face         face.find_face (BlazeFace + face mesh, Haar fallback)
     pose         pose.estimate_pose → View + similarity crop photo → SPEC 256 frame
     crop         the photo resampled into the analysis frame (the SPEC crop at N×N px)
-    mask         hair mask: client mask > face-parsing model > built-in default
+    mask         hair mask, soft (N, N) in the analysis frame: the client's mask
+                 (intake.decode_mask) > the face-parsing model (face_parsing) > the
+                 built-in default (default_mask)
     orientation  Gabor bank on the analysis crop, diffusion, averaging down to 256×256
     label        hairnet.render.body_depth at the view (0.5), hair over it (1.0), encode
     photo_mask   the hair mask back at photo resolution
     debug        (only with debug=True) the PNGs of `debug.render_all`
 
-`orientation_upload(png_bytes)` reads a 256×256 PNG stored as the official HairNet tools
-store it (B = ch0, G = ch1, R = label) into the same (3, 256, 256) float32 input.
+Its settings are `preprocess_settings.PreprocessSettings`; an orientation image uploaded
+instead of a photo is read by `orientation_png.orientation_upload`.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from hairnet.bust import Bust
 from hairnet.camera import IMAGE_SIZE, View
-from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, LABEL_HAIR, encode, from_bgr8
+from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, LABEL_HAIR, encode
 from hairnet.render import body_depth
 
 from . import affine, debug, errors, face, intake, models, orientation_field, pose
-from .default_mask import DefaultMaskSettings, default_hair
+from .default_mask import default_hair
 from .face_geometry import FaceGeometry
-from .face_parsing import FaceParsingModel
-
-
-@dataclass(frozen=True)
-class PreprocessSettings:
-    """Everything the preprocessing can be tuned by; defaults are the service's.
-
-    limits : upload limits checked before decoding
-    threads : onnxruntime intra-op threads per session (OpenCV's are the caller's)
-    analysis_size : N, side of the analysis frame (the SPEC crop at N/256 × resolution)
-    focal_factor : assumed photo focal length / photo long side (pose.estimate_pose)
-    target : (tx, ty, tz) metres, where the head is placed in the SPEC view
-    max_roll_deg : roll kept in the view (the training range); the rest rotates the crop
-    min_detection_score, min_landmark_score : face acceptance thresholds
-    refine_landmarks : run the face mesh again on its own ROI (a second pass, steadier pose)
-    use_haar : try the Haar cascade when BlazeFace finds no face
-    face_parsing : optional pluggable model (mask source b)
-    default_mask : tuning of the built-in hair mask (source c)
-    bank : the Gabor filter bank; min_confidence, smooth/fill sigmas: see
-           orientation_field.estimate_orientation (sigmas in analysis px);
-           boundary_px : depth (256-frame px) over which the hair outline is distrusted
-    bust : the bust rendered into the label channel (None: the project's default bust)
-    max_work_pixels : larger JPEGs are decoded at a reduced DCT scale (the hair mask is
-           still returned at full resolution); None: always decode in full
-    """
-
-    limits: intake.IntakeLimits = field(default_factory=intake.IntakeLimits)
-    threads: int = 2
-    analysis_size: int = 512
-    focal_factor: float = 1.2
-    target: tuple[float, float, float] = pose.DEFAULT_TARGET
-    max_roll_deg: float = pose.TRAINING_ROLL_DEG
-    min_detection_score: float = 0.5
-    min_landmark_score: float = 0.5
-    refine_landmarks: bool = True
-    use_haar: bool = True
-    face_parsing: FaceParsingModel | None = None
-    default_mask: DefaultMaskSettings = field(default_factory=DefaultMaskSettings)
-    bank: orientation_field.FilterBank = field(default_factory=orientation_field.FilterBank)
-    min_confidence: float = 0.35
-    smooth_sigma: float = 1.0
-    fill_sigma: float = 6.0
-    boundary_px: float = 3.0
-    bust: Bust | None = None
-    max_work_pixels: int | None = 4_000_000
-
-    def __post_init__(self) -> None:
-        if self.analysis_size % IMAGE_SIZE or not 256 <= self.analysis_size <= 1024:
-            raise ValueError("analysis_size must be 256, 512, 768 or 1024")
-
-    @classmethod
-    def with_face_parsing(cls, path: str | Path, **parsing: object) -> PreprocessSettings:
-        """Settings whose mask source b is the ONNX model at `path` (see face_parsing.py)."""
-        return cls(face_parsing=FaceParsingModel(Path(path), **parsing))
+from .preprocess_settings import PreprocessSettings
 
 
 @dataclass
@@ -182,7 +130,7 @@ def preprocess(
 
     n = s.analysis_size
     full_to_an = head.crop * (n / IMAGE_SIZE)  # full-resolution px → analysis px
-    to_analysis = _compose(full_to_an, np.diag([full_from_work, full_from_work, 1.0])[:2])
+    to_analysis = affine.compose(full_to_an, np.diag([full_from_work, full_from_work, 1.0])[:2])
     crop_rgb = affine.warp(rgb, to_analysis, (n, n), border_value=(0, 0, 0))
     valid = affine.inside(to_analysis, (n, n), (w, h))
     clock.lap("crop")
@@ -192,7 +140,7 @@ def preprocess(
         source = "client"
     elif s.face_parsing is not None:
         prob, photo_to_prob = s.face_parsing.hair_probability(rgb, lm_xy, cache)
-        prob_to_analysis = _compose(to_analysis, affine.invert_affine(photo_to_prob))
+        prob_to_analysis = affine.compose(to_analysis, affine.invert_affine(photo_to_prob))
         soft = affine.warp(prob, prob_to_analysis, (n, n)) * valid
         source = "face_parsing"
     else:  # at the 256 frame: the person segmentation's own resolution
@@ -228,7 +176,7 @@ def preprocess(
         hair_work = hair_photo
         if decoded.scale != 1.0:
             hair_work = affine.warp(soft, affine.invert_affine(to_analysis), (w, h)) > 0.5
-        spec_to_work = _compose(
+        spec_to_work = affine.compose(
             affine.invert_affine(to_analysis), np.diag([n / IMAGE_SIZE, n / IMAGE_SIZE, 1.0])[:2]
         )
         pngs = debug.render_all(
@@ -265,45 +213,3 @@ def network_directions(grey: np.ndarray, hair: np.ndarray, s: PreprocessSettings
     )  # fmt: skip
     weight = hair * (0.05 + field_an.confidence)
     return orientation_field.downsample_field(field_an.phi, weight, IMAGE_SIZE)
-
-
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(2, 3) affine a ∘ b (b first)."""
-    a3 = np.vstack([a, [0.0, 0.0, 1.0]])
-    b3 = np.vstack([b, [0.0, 0.0, 1.0]])
-    return (a3 @ b3)[:2]
-
-
-def orientation_upload(png_bytes: bytes, limits: intake.IntakeLimits | None = None) -> np.ndarray:
-    """An `input=orientation` upload → the (3, 256, 256) float32 network input.
-
-    The PNG must be 256×256 with three colour channels stored as the official HairNet
-    tools store their orientation images: blue = ch0 (0.5 + 0.5 cos φ), green = ch1
-    (sin φ), red = label (hairnet.orientation.to_bgr8). An alpha channel is ignored, EXIF
-    is not applied (those tools write none).
-
-    raises : intake errors for unreadable bytes; InvalidOrientationImage for another
-             format, size or channel count, or no hair pixel
-    """
-    limits = limits or intake.IntakeLimits(min_side=1)
-    fmt, (w, h) = intake.check_bytes(png_bytes, limits)
-    if fmt != "PNG":
-        raise errors.InvalidOrientationImage(
-            f"an orientation image must be a PNG (lossless), not {fmt}"
-        )
-    if (w, h) != (IMAGE_SIZE, IMAGE_SIZE):
-        raise errors.InvalidOrientationImage(
-            f"an orientation image must be {IMAGE_SIZE}×{IMAGE_SIZE} pixels, not {w}×{h}"
-        )
-    im = intake.open_image(png_bytes, fmt, (w, h))
-    if im.mode not in ("RGB", "RGBA"):
-        raise errors.InvalidOrientationImage(
-            f"an orientation image must have 3 colour channels (8-bit RGB), not mode {im.mode}"
-        )
-    rgb = np.asarray(im.convert("RGB"), np.uint8)
-    image = from_bgr8(np.ascontiguousarray(rgb[..., ::-1]))
-    if not (image[2] == LABEL_HAIR).any():
-        raise errors.InvalidOrientationImage(
-            "the orientation image has no hair pixel (red channel ≥ 192 nowhere)"
-        )
-    return image
