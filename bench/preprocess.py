@@ -37,7 +37,7 @@ def portrait_bytes(path: str | None, fmt: str) -> bytes:
 
 def main(argv: list[str] | None = None) -> int:
     from service.preprocess import PreprocessSettings, preprocess
-    from service.preprocess.models import SessionCache
+    from service.preprocess.model_sessions import SessionCache
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=30)

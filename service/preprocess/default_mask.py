@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from . import models
+from . import model_sessions
 from .face_geometry import FaceGeometry
 from .hair_likelihood import FeatureLikelihood, colour_index, texture_index
 
 SELFIE_SIZE = 256
 
 
-def person_probability(crop_rgb: np.ndarray, cache: models.SessionCache) -> np.ndarray:
+def person_probability(crop_rgb: np.ndarray, cache: model_sessions.SessionCache) -> np.ndarray:
     """MediaPipe selfie segmentation of the analysis crop.
 
     crop_rgb : (N, N, 3) uint8
@@ -32,7 +32,7 @@ def person_probability(crop_rgb: np.ndarray, cache: models.SessionCache) -> np.n
     x = crop_rgb
     if n != SELFIE_SIZE:
         x = cv2.resize(crop_rgb, (SELFIE_SIZE, SELFIE_SIZE), interpolation=cv2.INTER_AREA)
-    sess = cache.get(models.MEDIAPIPE_DIR / models.SELFIE)
+    sess = cache.get(model_sessions.MEDIAPIPE_DIR / model_sessions.SELFIE)
     (p,) = sess.run(["mask"], {"image": x.astype(np.float32)[None] / 255.0})
     p = p[0, :, :, 0]
     if n != SELFIE_SIZE:
@@ -81,7 +81,7 @@ def default_hair(
     crop_rgb: np.ndarray,
     valid: np.ndarray,
     geometry: FaceGeometry,
-    cache: models.SessionCache,
+    cache: model_sessions.SessionCache,
     settings: DefaultMaskSettings | None = None,
 ) -> HairMaskResult:
     """The built-in hair mask in the analysis frame: all the hair connected to the head.

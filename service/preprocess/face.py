@@ -1,7 +1,7 @@
 """The face of a portrait: its 468-point face landmarks, offline (`find_face`).
 
 The detections of `face_detection` (BlazeFace, Haar fallback) seed the MediaPipe face mesh
-(192×192 rotated crop → 468 landmarks, converted to ONNX: `models.py`), whose face score
+(192×192 rotated crop → 468 landmarks, converted to ONNX: `model_sessions.py`), whose face score
 then decides.
 
 All coordinates here are *continuous* photo pixels (x right, y down, pixel centres at
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import face_detection, models
+from . import face_detection, model_sessions
 from .affine import apply_affine, invert_affine, roi_affine, warp
 from .face_detection import FaceDetection
 
@@ -87,7 +87,7 @@ def roi_from_landmarks(points: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 
 def face_landmarks(
-    rgb: np.ndarray, roi: tuple[np.ndarray, float, float], cache: models.SessionCache
+    rgb: np.ndarray, roi: tuple[np.ndarray, float, float], cache: model_sessions.SessionCache
 ) -> FaceLandmarks:
     """Run the face mesh on one ROI.
 
@@ -99,7 +99,7 @@ def face_landmarks(
     m = roi_affine(centre, side, angle, LANDMARK_SIZE)
     crop = warp(rgb, m, (LANDMARK_SIZE, LANDMARK_SIZE), border_value=(0, 0, 0))
     x = crop.astype(np.float32)[None] / 255.0
-    sess = cache.get(models.MEDIAPIPE_DIR / models.FACE_LANDMARKS)
+    sess = cache.get(model_sessions.MEDIAPIPE_DIR / model_sessions.FACE_LANDMARKS)
     lm, flag = sess.run(["landmarks", "face_flag"], {"image": x})
     pts = lm.reshape(468, 3).astype(np.float64)
     inv = invert_affine(m)
@@ -119,7 +119,7 @@ class Face:
 
 def find_face(
     rgb: np.ndarray,
-    cache: models.SessionCache,
+    cache: model_sessions.SessionCache,
     min_detection_score: float = 0.5,
     min_landmark_score: float = 0.5,
     refine: bool = True,

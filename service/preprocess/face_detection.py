@@ -1,7 +1,7 @@
 """Face detection, offline: where the faces of a photo are, before any landmark.
 
 Main detector: the MediaPipe short-range face detector (BlazeFace, 128×128 letterboxed
-input, 896 SSD anchors, 6 keypoints), converted to ONNX (`models.py`). Fallback: OpenCV's
+input, 896 SSD anchors, 6 keypoints), converted to ONNX (`model_sessions.py`). Fallback: OpenCV's
 frontal-face Haar cascade. Boxes and keypoints are continuous photo px (`affine`).
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from . import models
+from . import model_sessions
 
 DETECTOR_SIZE = 128
 
@@ -87,7 +87,7 @@ def _weighted_nms(
 
 
 def detect_blazeface(
-    rgb: np.ndarray, cache: models.SessionCache, min_score: float = 0.5
+    rgb: np.ndarray, cache: model_sessions.SessionCache, min_score: float = 0.5
 ) -> list[FaceDetection]:
     """Faces found by the short-range detector, best first.
 
@@ -101,7 +101,7 @@ def detect_blazeface(
     ox, oy = (DETECTOR_SIZE - rw) // 2, (DETECTOR_SIZE - rh) // 2
     x = np.zeros((DETECTOR_SIZE, DETECTOR_SIZE, 3), np.float32)  # letterbox: 0 in [-1, 1]
     x[oy : oy + rh, ox : ox + rw] = small.astype(np.float32) / 127.5 - 1.0
-    sess = cache.get(models.MEDIAPIPE_DIR / models.FACE_DETECTOR)
+    sess = cache.get(model_sessions.MEDIAPIPE_DIR / model_sessions.FACE_DETECTOR)
     reg, raw = sess.run(["regressors", "scores"], {"image": x[None]})
     reg, raw = reg[0], raw[0, :, 0]
     scores = 1.0 / (1.0 + np.exp(-np.clip(raw.astype(np.float64), -100.0, 100.0)))

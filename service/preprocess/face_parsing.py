@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import affine, errors, models
+from . import affine, errors, model_sessions
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class FaceParsingModel:
         return affine.roi_affine(centre, self.crop_factor * height, angle, self.input_size)
 
     def hair_probability(
-        self, rgb: np.ndarray, landmarks_xy: np.ndarray, cache: models.SessionCache
+        self, rgb: np.ndarray, landmarks_xy: np.ndarray, cache: model_sessions.SessionCache
     ) -> tuple[np.ndarray, np.ndarray]:
         """Run the model on the face crop of a photo.
 

@@ -31,7 +31,7 @@ from hairnet.camera import IMAGE_SIZE, View
 from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, LABEL_HAIR, encode
 from hairnet.render import body_depth
 
-from . import affine, debug, errors, face, intake, models, orientation_field, pose
+from . import affine, debug, errors, face, intake, model_sessions, orientation_field, pose
 from .default_mask import default_hair
 from .face_geometry import FaceGeometry
 from .preprocess_settings import PreprocessSettings
@@ -88,7 +88,7 @@ def preprocess(
     settings: PreprocessSettings | None = None,
     *,
     debug_images: bool = False,
-    cache: models.SessionCache | None = None,
+    cache: model_sessions.SessionCache | None = None,
 ) -> PreprocessResult:
     """Photo bytes → network input, view, hair mask, timings (and debug PNGs).
 
@@ -102,7 +102,7 @@ def preprocess(
              MaskSizeMismatch, EmptyMask, ModelUnavailable)
     """
     s = settings or PreprocessSettings()
-    cache = cache or models.default_cache(s.threads)
+    cache = cache or model_sessions.default_cache(s.threads)
     clock = _Clock()
 
     decoded = intake.decode_image(image_bytes, s.limits, s.max_work_pixels)

@@ -56,7 +56,7 @@ def rocket_jpeg() -> bytes:
 
 @pytest.fixture(scope="session")
 def cache():
-    from service.preprocess.models import SessionCache
+    from service.preprocess.model_sessions import SessionCache
 
     return SessionCache(threads=2)
 

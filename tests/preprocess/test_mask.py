@@ -16,7 +16,7 @@ from service.preprocess import (
     PreprocessSettings,
     affine,
     errors,
-    models,
+    model_sessions,
     preprocess,
 )
 
@@ -261,7 +261,7 @@ def test_face_parsing_adapter(tmp_path, variant):
     path = tiny_parsing_model(tmp_path / "parser.onnx", **variant)
     parser = FaceParsingModel(path, input_size=64, layout=variant.get("layout", "NCHW"))
     rgb, lm, disc = _red_disc_photo()
-    prob, photo_to_prob = parser.hair_probability(rgb, lm, models.SessionCache(1))
+    prob, photo_to_prob = parser.hair_probability(rgb, lm, model_sessions.SessionCache(1))
     assert prob.dtype == np.float32 and prob.shape[0] == prob.shape[1]
     back = affine.warp(prob, affine.invert_affine(photo_to_prob), (400, 300)) > 0.5
     inter, union = (back & disc).sum(), (back | disc).sum()

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from service.preprocess import models
+from service.preprocess import model_sessions as models
 
 IO = {
     "face_detection_short_range.onnx": (
