@@ -8,25 +8,24 @@ server that misbehaves under load.
 
 from __future__ import annotations
 
-import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
-from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from pydantic_settings import NoDecode, SettingsConfigDict
 
 from hairnet.model_folder import PRECISIONS
 
 from . import cores
+from .access_settings import AccessSettings
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
 MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers (~0.3 GB at 30K strands)
-_ORIGIN = re.compile(r"^https?://[A-Za-z0-9.\-\[\]:]+(:\d{1,5})?$")
 
 
-class Settings(BaseSettings):
+class Settings(AccessSettings):
     """HairNet service configuration. Environment variable = `HAIRNET_` + field name."""
 
     model_config = SettingsConfigDict(env_prefix="HAIRNET_", extra="forbid", frozen=True)
@@ -34,6 +33,9 @@ class Settings(BaseSettings):
     # ---------------------------------------------------------------- server
     host: str = Field("127.0.0.1", description="Address `python -m service` binds to.")
     port: int = Field(8000, ge=1, le=65535, description="Port `python -m service` binds to.")
+    static_dir: Path = Field(
+        ROOT / "web" / "dist", description="Web page served at `/` when the folder exists."
+    )
     drain_timeout_s: float = Field(
         30.0, gt=0, le=600, description="On SIGTERM: seconds accepted requests get to finish."
     )
@@ -182,55 +184,29 @@ class Settings(BaseSettings):
         "beyond: its own 503.",
     )
 
-    # ---------------------------------------------------------------- security
-    api_keys: Annotated[list[str], NoDecode] = Field(
-        default_factory=list,
-        description="Comma-separated API keys; empty: no key needed. Probes stay open.",
+    # ---------------------------------------------------------------- photo preprocessing
+    face_parsing_model: Path | None = Field(
+        None,
+        description="An ONNX face-parsing model (BiSeNet-like: docs/SERVICE.md, Photo "
+        "preprocessing) as the hair mask source; empty (default): the built-in mask.",
     )
-    cors_origins: Annotated[list[str], NoDecode] = Field(
-        default_factory=list,
-        description="Comma-separated origins allowed by CORS; empty (default): none.",
+    face_parsing_input_size: int = Field(
+        512, ge=32, le=2048, description="The face-parsing model's input side, pixels."
     )
-    static_dir: Path = Field(
-        ROOT / "web" / "dist", description="Web page served at `/` when the folder exists."
+    face_parsing_hair_labels: Annotated[list[int], NoDecode] = Field(
+        [17],
+        description="Its hair class indices, comma-separated (CelebAMask-HQ order: 17).",
     )
 
-    @field_validator("api_keys", "cors_origins", mode="before")
+    @field_validator("face_parsing_hair_labels", mode="before")
     @classmethod
-    def _lists(cls, value: object) -> object:
-        """Comma-separated environment strings → lists ("" → [])."""
+    def _labels(cls, value: object) -> object:
         if isinstance(value, str):
-            return [v.strip() for v in value.split(",") if v.strip()]
+            return [int(v) for v in value.split(",") if v.strip()]
         return value
-
-    @field_validator("api_keys")
-    @classmethod
-    def _keys(cls, keys: list[str]) -> list[str]:
-        for key in keys:
-            if len(key) < 16:
-                raise ValueError("every API key must be at least 16 characters long")
-            if not key.isascii() or not key.isprintable() or " " in key:
-                raise ValueError("API keys must be printable ASCII without spaces")
-        return keys
-
-    @field_validator("cors_origins")
-    @classmethod
-    def _origins(cls, origins: list[str]) -> list[str]:
-        for origin in origins:
-            if origin == "*":
-                continue
-            if not _ORIGIN.match(origin):
-                raise ValueError(
-                    f"CORS origin {origin!r} is not scheme://host[:port] (no path, no slash)"
-                )
-        return origins
 
     @model_validator(mode="after")
     def _consistent(self) -> Settings:
-        if "*" in self.cors_origins and self.api_keys:
-            raise ValueError(
-                "cors_origins='*' with api_keys would let any web page spend a key: list origins"
-            )
         if self.queue_size < self.max_batch:
             raise ValueError("queue_size must be at least max_batch")
         return self

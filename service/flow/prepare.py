@@ -51,12 +51,20 @@ def _intake_limits(settings: Settings, min_side: int = 32):
 def _preprocess_settings(settings: Settings):
     """The preprocessing's settings derived from ours (built once per combination)."""
     from ..preprocess import PreprocessSettings
+    from ..preprocess.face_parsing import FaceParsingModel
 
+    parsing = None
+    if settings.face_parsing_model is not None:  # mask source b (docs/SERVICE.md)
+        parsing = FaceParsingModel(
+            settings.face_parsing_model,
+            input_size=settings.face_parsing_input_size,
+            hair_labels=tuple(settings.face_parsing_hair_labels),
+        )
     # a photo's preprocessing is one request's serial chain of small graphs: all cores
-    key = (settings.max_body_bytes, settings.max_image_pixels, settings.max_decode_bytes)
+    key = (settings.max_body_bytes, settings.max_image_pixels, settings.max_decode_bytes, parsing)
     if key not in _PREPROCESS_SETTINGS:
         _PREPROCESS_SETTINGS[key] = PreprocessSettings(
-            limits=_intake_limits(settings), threads=cpu_cores()
+            limits=_intake_limits(settings), threads=cpu_cores(), face_parsing=parsing
         )
     return _PREPROCESS_SETTINGS[key]
 

@@ -88,3 +88,17 @@ def test_default_workers_follow_the_cores_within_bounds(monkeypatch):
     for cores, want in [(1, 1), (2, 2), (16, 16), (96, MAX_DEFAULT_WORKERS)]:
         monkeypatch.setattr(service.cores, "cpu_cores", lambda c=cores: c)
         assert Settings().workers == want
+
+
+def test_face_parsing_model_is_reachable_from_the_settings(tmp_path):
+    """HAIRNET_FACE_PARSING_*: the photo preprocessing takes its mask from that model."""
+    from service.flow.prepare import _preprocess_settings
+    from tests.preprocess.test_mask import tiny_parsing_model
+
+    path = tiny_parsing_model(tmp_path / "parser.onnx")
+    s = Settings(face_parsing_model=path, face_parsing_input_size=64,
+                 face_parsing_hair_labels="1,2")  # fmt: skip
+    parsing = _preprocess_settings(s).face_parsing
+    assert parsing is not None and parsing.path == path
+    assert parsing.input_size == 64 and parsing.hair_labels == (1, 2)
+    assert _preprocess_settings(Settings()).face_parsing is None
