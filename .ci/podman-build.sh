@@ -1,7 +1,7 @@
 # Sourced by .ci/podman-smoke.sh and .ci/scale-fault.sh (bash, set -euo pipefail, in the
 # repository root): podman, runc, debootstrap, podman-compose and the two settings this
 # kernel needs; the local Debian base image; the model; the service image. Follows
-# ../shared/NOTES.md: no registry is reachable, pip goes through the host's CA bundle.
+# docs/SPEC.md §10: no registry is reachable, pip goes through the host's CA bundle.
 # Sets BASE, IMAGE, CA, PY, COMPOSE, MODEL and log(). Cached steps take seconds.
 ROOT=$(pwd)
 BASE=localhost/debian-py:bookworm

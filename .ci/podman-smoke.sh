@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Container smoke test (issue 5): build the image with podman, start it with podman-compose
 # from docker/compose.yaml, reconstruct one portrait through the published port, stop.
-# Follows ../shared/NOTES.md: podman + runc, a local debootstrap base image (no registry
+# Follows docs/SPEC.md §10 (the machine): podman + runc, a local debootstrap base image (no registry
 # is reachable), the host's CA bundle mounted for pip. Needs root. About 5–10 minutes on
 # a first run (base image, wheels), well under one when both are cached.
 #
