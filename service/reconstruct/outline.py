@@ -28,35 +28,37 @@ def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _move_at_depth(
     strands: np.ndarray,
-    px: np.ndarray,
+    at: tuple[np.ndarray, np.ndarray],
     depth: np.ndarray,
-    cam: np.ndarray,
-    bust: Bust,
-    move: np.ndarray,
     to_col: np.ndarray,
     to_row: np.ndarray,
+    cam: np.ndarray,
+    bust: Bust,
     params: FitParams,
 ) -> np.ndarray:
-    """The points (projected at px (m, p, 2), camera depth (m, p)) where `move` (m, p)
-    moved to pixel (to_col, to_row) at their own camera depth, forward along their ray
-    where that would put them inside the bust; their neighbours along the strand follow
-    by the move smoothed (σ = `pull_sigma` points)."""
+    """The points `at` (strand, point indices, K each; camera depth (K,)) moved to pixel
+    (to_col, to_row) (K,) at their own depth, forward along their ray where that would put
+    them inside the bust; their neighbours along the strand follow by the move smoothed
+    (σ = `pull_sigma` points). Only the strands with a moved point are touched."""
     half = IMAGE_SIZE / 2
-    d = depth
-    c = np.where(move, to_col, px[..., 0])
-    r = np.where(move, to_row, px[..., 1])
-    xc = (c - half) * d / FOCAL_PX - cam[0, 3]  # trace_kernels._back_project, vectorised
-    yc = -(r - half) * d / FOCAL_PX - cam[1, 3]
-    zc = -d - cam[2, 3]
-    moved = np.ascontiguousarray(np.stack([xc, yc, zc], -1) @ cam[:3, :3], np.float32)
+    xc = (to_col - half) * depth / FOCAL_PX - cam[0, 3]  # trace_kernels._back_project
+    yc = -(to_row - half) * depth / FOCAL_PX - cam[1, 3]
+    zc = -depth - cam[2, 3]
+    moved = np.ascontiguousarray((np.stack([xc, yc, zc], -1) @ cam[:3, :3])[None], np.float32)
     # a point moved over the head at its depth would be inside it (and push-out would
     # throw it back): it comes forward along its ray to lie on the bust instead
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    ck.before_bust(moved, move, cam, ell, params.pull_bust_margin)
-    shift = np.where(move[..., None], moved - strands, 0.0).astype(np.float32)
-    shift = np.where(move[..., None], shift, smooth(shift, params.pull_sigma))
+    ck.before_bust(moved, np.ones(moved.shape[:2], np.bool_), cam, ell, params.pull_bust_margin)
+    rows, local = np.unique(at[0], return_inverse=True)
+    shift = np.zeros((len(rows), strands.shape[1], 3), np.float32)
+    shift[local, at[1]] = moved[0] - strands[at]
+    hit = np.zeros(shift.shape[:2], np.bool_)
+    hit[local, at[1]] = True
+    shift = np.where(hit[..., None], shift, smooth(shift, params.pull_sigma))
     shift[:, 0] = 0.0
-    return strands + shift
+    out = strands.copy()
+    out[rows] += shift
+    return out
 
 
 def _toward(px: np.ndarray, col: np.ndarray, row: np.ndarray, extra: float):
@@ -88,7 +90,6 @@ def to_outline(
     row = np.clip(px[..., 1].astype(np.int64), 0, IMAGE_SIZE - 1)
     hc, hr, out_dist = nearest_pixel(hair)
     pull = out_dist[row, col] > params.pull_slack
-    to_c, to_r = _toward(px, hc[row, col], hr[row, col], params.pull_margin)
     push = np.zeros_like(pull)
     if params.push_max > 0:
         zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
@@ -99,16 +100,14 @@ def to_outline(
         )
         rim = (drawn > 0) & (cv2.erode(drawn, np.ones((3, 3), np.uint8)) == 0)
         ec, er, in_dist = nearest_pixel(~hair)
-        depth_in = in_dist[row, col]
-        push = rim[row, col] & (depth_in > params.pull_slack) & (depth_in <= params.push_max)
-        pc, pr = _toward(px, ec[row, col], er[row, col], -params.pull_margin)
-        to_c, to_r = np.where(push, pc, to_c), np.where(push, pr, to_r)
+        inside = in_dist[row, col]
+        push = rim[row, col] & (inside > params.pull_slack) & (inside <= params.push_max)
     move = pull | push
     move[:, 0] = False
-    if not move.any():
+    at = np.nonzero(move)
+    if not len(at[0]):
         return strands
     # of those, the ones the bust does not hide (every layer of hair counts), tested alone
-    at = np.nonzero(move)
     seen, top = np.empty((1, len(at[0])), np.bool_), np.empty((1, len(at[0])), np.bool_)
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     ck.visible_points(
@@ -116,7 +115,13 @@ def to_outline(
         np.ascontiguousarray(depth[at][None]), np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf),
         cam, ell, params.tolerance, params.tolerance, seen, top,
     )  # fmt: skip
-    move[at] = seen[0]
-    if not move.any():
+    at = (at[0][seen[0]], at[1][seen[0]])
+    if not len(at[0]):
         return strands
-    return _move_at_depth(strands, px, depth, cam, bust, move, to_c, to_r, params)
+    c, r, pts = col[at], row[at], px[at]
+    is_push = push[at]
+    to_c, to_r = _toward(pts, hc[r, c], hr[r, c], params.pull_margin)
+    if is_push.any():
+        pc, pr = _toward(pts, ec[r, c], er[r, c], -params.pull_margin)
+        to_c, to_r = np.where(is_push, pc, to_c), np.where(is_push, pr, to_r)
+    return _move_at_depth(strands, at, depth[at], to_c, to_r, cam, bust, params)
