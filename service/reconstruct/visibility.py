@@ -35,18 +35,15 @@ def seen_in(
     bust: Bust,
     tolerance: float,
     top_layer: float,
-    hair_hides: bool = True,
 ) -> Seen:
-    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`;
-    hair_hides False: only the bust hides (zbuf stays inf)."""
+    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`."""
     m, p = strands.shape[:2]
     px = np.empty((m, p, 2))
     depth = np.empty((m, p))
     ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
     zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
-    if hair_hides:
-        scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-        ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
+    scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
+    ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
     visible, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     ck.visible_points(strands, px, depth, zbuf, cam, ell, tolerance, top_layer, visible, top)
