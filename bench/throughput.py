@@ -8,7 +8,8 @@
     python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
 
 `--burst`: N portrait requests sent at once (connections opened first, then released
-together), against the service with its default admission settings; printed per N: the
+together), against the service with its default admission settings, once with
+`Expect: 100-continue` (the body follows the server's go-ahead) and once without; per N: the
 answers by status, their latencies (p50 / p99 / max), how many 503s carried Retry-After,
 and /healthz latency polled during the burst. `--hostile`: the bad-input catalogue
 (tests/service/bad_inputs.py), slow-header connections and an oversized header, while
@@ -208,41 +209,58 @@ class Prober:
         )
 
 
-def burst(url: str, n: int, strands: int, fmt: str) -> None:
+def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
     """N portrait requests at once; prints status counts and latencies.
 
     One asyncio client thread: the N connections are opened first, then every request is
     written in one go, and each latency runs from its write to the end of its answer. (A
     thread per request spent the cores the service needs and timed its own scheduling.)
+    `expect`: each request sends `Expect: 100-continue` and its body only after the
+    `100 Continue` (as curl does for large uploads), so a refused request sends no body;
+    without it this one client writes all N bodies (≈ 100 KB each) before it reads, and
+    the refusals' latency is mostly its own writing.
     """
     import asyncio
 
     host, port = url.removeprefix("http://").split(":")
     fields = {"strands": str(strands), "format": fmt}
     body, content_type = multipart(fields, "image", "p.jpg", photo_jpeg(), "image/jpeg")
-    request = (
+    head = (
         f"POST /reconstruct HTTP/1.1\r\nHost: {host}\r\nContent-Type: {content_type}\r\n"
-        f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n"
-    ).encode() + body
+        f"Content-Length: {len(body)}\r\nConnection: close\r\n"
+        + ("Expect: 100-continue\r\n" if expect else "")
+        + "\r\n"
+    ).encode()
 
-    async def one(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> tuple:
-        t0 = time.monotonic()
-        writer.write(request)
+    async def answer_of(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> bytes:
+        if not expect:
+            writer.write(head + body)
+        else:
+            writer.write(head)
+            first = await reader.readuntil(b"\r\n\r\n")
+            if not first.startswith(b"HTTP/1.1 100"):
+                return first + await reader.read()  # answered without the body
+            writer.write(body)
         try:
             await writer.drain()
         except OSError:
             pass  # refused at its headers: the server may close before the body is in
+        return await reader.read()  # Connection: close, so the answer ends at EOF
+
+    async def one(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> tuple:
+        t0 = time.monotonic()
         try:
-            answer = await reader.read()  # Connection: close, so the answer ends at EOF
-        except OSError as e:
+            answer = await answer_of(reader, writer)
+        except (OSError, asyncio.IncompleteReadError) as e:
             return (type(e).__name__, time.monotonic() - t0, None)
         finally:
             writer.close()
-        head = answer.split(b"\r\n\r\n", 1)[0].decode("latin-1").split("\r\n")
-        if not head[0].startswith("HTTP/"):
+        head_lines = answer.split(b"\r\n\r\n", 1)[0].decode("latin-1").split("\r\n")
+        if not head_lines[0].startswith("HTTP/"):
             return ("no answer", time.monotonic() - t0, None)
-        headers = dict(line.lower().split(": ", 1) for line in head[1:] if ": " in line)
-        return (int(head[0].split()[1]), time.monotonic() - t0, headers.get("retry-after"))
+        headers = dict(line.lower().split(": ", 1) for line in head_lines[1:] if ": " in line)
+        status = int(head_lines[0].split()[1])
+        return (status, time.monotonic() - t0, headers.get("retry-after"))
 
     async def run() -> tuple[list[tuple], float]:
         conns = [await asyncio.open_connection(host, int(port)) for _ in range(n)]
@@ -255,7 +273,8 @@ def burst(url: str, n: int, strands: int, fmt: str) -> None:
     counts: dict = {}
     for status, _, _ in results:
         counts[status] = counts.get(status, 0) + 1
-    print(f"burst of {n} ({strands} strands, {fmt}), all answered in {wall:.1f} s: {counts}")
+    how = "Expect: 100-continue" if expect else "head and body in one write"
+    print(f"burst of {n} ({strands} strands, {fmt}; {how}), all answered in {wall:.1f} s: {counts}")
     for status in sorted(counts, key=str):
         lat = [1000 * r[1] for r in results if r[0] == status]
         extra = ""
@@ -332,10 +351,11 @@ def main() -> None:
         env = {"HAIRNET_MODEL_DIR": str(folder), "HAIRNET_PRECISION": a.precision}
         with service(env) as server:
             print(f"model {folder} ({a.precision}), default admission settings")
-            burst(server.url, 4, a.strands, a.format)  # warm
+            burst(server.url, 4, a.strands, a.format, expect=True)  # warm
             for n in map(int, a.burst.split(",")):
-                burst(server.url, n, a.strands, a.format)
-                time.sleep(2)
+                for expect in (True, False):
+                    burst(server.url, n, a.strands, a.format, expect)
+                    time.sleep(2)
             if a.hostile:
                 hostile(server.url)
         return

@@ -2,8 +2,9 @@
 
 Every request that will use the CPU (`POST /reconstruct`, `POST /interpolate`: photo
 preprocessing, orientation decoding, the model, reconstruction, export, serialisation) is
-admitted or refused by the middleware as soon as its headers have arrived, before its body
-is read, against one bounded budget: `capacity` requests in progress at once (default
+admitted or refused as soon as its headers have arrived, before its body is read (by the
+HTTP edge as the head is parsed, service/edge.py; by the middleware when no edge runs, as
+under TestClient), against one bounded budget: `capacity` requests in progress at once (default
 `HAIRNET_WORKERS + HAIRNET_QUEUE_SIZE`, `HAIRNET_MAX_IN_FLIGHT` sets it). A request is also
 refused when the service rate measured over the last completions says it could not finish
 within its deadline ((in progress + 1) / rate > 0.8 × `HAIRNET_REQUEST_TIMEOUT_S`, only
@@ -138,32 +139,39 @@ class Admission:
         return int(min(max(math.ceil(excess / rate), 1), MAX_RETRY_AFTER_S))
 
     # ------------------------------------------------------------------ admit
+    def _refusal(self, now: float) -> Overloaded | None:
+        """Why a request arriving now would be refused (None: it fits); under the lock."""
+        rate = self.rate(now)
+        full = self.active >= self.capacity
+        late = (
+            rate is not None
+            and self.active > 0
+            and (self.active + 1) / rate > self.timeout_s * PREDICT_FRACTION
+        )
+        if not (full or late):
+            return None
+        retry = self.retry_after(now)
+        if full:
+            why = f"the server is at capacity ({self.capacity} requests in progress)"
+        else:
+            why = (
+                f"{self.active} requests in progress at {rate:.1f}/s would not finish "
+                f"within the {self.timeout_s:g} s deadline"
+            )
+        return Overloaded(f"{why}; retry after {retry} s", retry)
+
     def admit(self, arrival: float | None = None) -> Ticket:
         """A ticket for a new request, or Overloaded (immediately; nothing waits here)."""
         now = time.monotonic() if arrival is None else arrival
         with self._lock:
-            rate = self.rate(now)
-            full = self.active >= self.capacity
-            late = (
-                rate is not None
-                and self.active > 0
-                and (self.active + 1) / rate > self.timeout_s * PREDICT_FRACTION
-            )
-            if not (full or late):
+            refused = self._refusal(now)
+            if refused is None:
                 if self.active == 0:
                     self._busy_since = now
                 self.active += 1
-        if full or late:
+        if refused is not None:
             self.count("arrival", "refused")
-            retry = self.retry_after(now)
-            if full:
-                why = f"the server is at capacity ({self.capacity} requests in progress)"
-            else:
-                why = (
-                    f"{self.active} requests in progress at {rate:.1f}/s would not finish "
-                    f"within the {self.timeout_s:g} s deadline"
-                )
-            raise Overloaded(f"{why}; retry after {retry} s", retry)
+            raise refused
         self.count("arrival", "admitted")
         self._gauges()
         return Ticket(self, now, now + self.timeout_s)

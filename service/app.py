@@ -18,7 +18,7 @@ from hairnet.model_folder import ModelLoadError
 
 from . import edge, errors
 from .metrics import Metrics
-from .middleware.stack import ServiceMiddleware
+from .middleware.stack import ServiceMiddleware, edge_admission
 from .routers import health, interpolate, metrics, reconstruct
 from .runtime import Runtime
 from .schemas import InterpolateRequest
@@ -133,7 +133,7 @@ def main() -> None:
         timeout_graceful_shutdown=int(settings.drain_timeout_s),
         log_level="info",
         access_log=False,
-        **edge.uvicorn_options(settings),  # header limits and timeout (service/edge.py)
+        **edge.uvicorn_options(settings, edge_admission(application)),  # service/edge.py
     )
     server = DrainingServer(config)
     server.run()

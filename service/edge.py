@@ -11,7 +11,13 @@ adds, per connection:
   the connection closed;
 - at most `HAIRNET_MAX_HEADERS` header fields: 431;
 - a complete head within `HAIRNET_HEADER_TIMEOUT_S` of the connection's opening (or of the
-  end of its last answer): else 408 (or, before any byte, nothing) and closed.
+  end of its last answer): else 408 (or, before any byte, nothing) and closed;
+- admission from the head (`middleware.stack.edge_admission`): as soon as a head is
+  parsed, before the app is started, a request that will use the CPU is admitted (its
+  ticket goes to the app in the scope's state) or, with the budget full, answered the 503
+  the middleware would give, and the connection closed without reading the body. A
+  pipelined request (one behind an unfinished answer) is left to the middleware, so a
+  ticket is never held by a request whose app may not run.
 
 uvicorn's own knobs set from the settings: `timeout_keep_alive` (`HAIRNET_KEEP_ALIVE_S`),
 `limit_concurrency` (`HAIRNET_MAX_CONNECTIONS`; beyond it uvicorn answers 503 itself),
@@ -23,13 +29,18 @@ uvicorn close the connection after it instead of reading the rest.
 from __future__ import annotations
 
 import json
+import urllib.parse
+from collections.abc import Callable
 
 from .settings import Settings
 
 try:  # the guard needs httptools; without it uvicorn's h11 with its size knob serves
+    import httptools
     from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 except ImportError:  # pragma: no cover - uvicorn[standard] installs httptools
     HttpToolsProtocol = None
+
+HeadAdmission = Callable[[dict], "bytes | None"]  # a head's scope → an answer to write, or None
 
 _REASONS = {408: b"Request Timeout", 431: b"Request Header Fields Too Large"}
 
@@ -55,10 +66,12 @@ if HttpToolsProtocol is not None:
         max_head_bytes = 65_536
         max_headers = 100
         head_timeout_s = 10.0
+        admit_head: HeadAdmission | None = None
 
         def connection_made(self, transport) -> None:
             self._head_timer = None
             self._refusal: bytes | None = None
+            self._answered_at_head = False
             super().connection_made(transport)
             self._head_begin()
 
@@ -143,9 +156,51 @@ if HttpToolsProtocol is not None:
         def on_headers_complete(self) -> None:
             self._in_head = False
             self._cancel_head_timer()
+            answer = self._head_answer()
+            if answer is not None:
+                self._answered_at_head = True  # the parser's further callbacks are ignored
+                self.transport.write(answer)
+                self.transport.close()
+                return
             super().on_headers_complete()
 
+        def _head_answer(self) -> bytes | None:
+            """`admit_head` on the head's method, path, headers and state (no app yet)."""
+            if self.admit_head is None or not self._app_will_run():
+                return None
+            path = httptools.parse_url(self.url).path.decode("ascii")
+            if "%" in path:
+                path = urllib.parse.unquote(path)
+            scope = {
+                "method": self.parser.get_method().decode("ascii"),
+                "path": self.root_path + path,
+                "headers": self.headers,
+                "state": self.scope["state"],  # the ticket goes in the request's own state
+            }
+            return self.admit_head(scope)
+
+        def _app_will_run(self) -> bool:
+            """Whether uvicorn starts the app for this head at once, as
+            `HttpToolsProtocol.on_headers_complete` decides: not for an upgrade, not beyond
+            `limit_concurrency` (uvicorn's own 503), not behind an unfinished answer
+            (pipelined: it waits, and the middleware admits it when it runs)."""
+            limit = self.limit_concurrency
+            return not (
+                self.parser.should_upgrade()
+                or (
+                    limit is not None
+                    and (len(self.connections) >= limit or len(self.tasks) >= limit)
+                )
+                or not (self.cycle is None or self.cycle.response_complete)
+            )
+
+        def on_body(self, body: bytes) -> None:
+            if not self._answered_at_head:
+                super().on_body(body)
+
         def on_message_complete(self) -> None:
+            if self._answered_at_head:
+                return
             super().on_message_complete()
             self._in_head = True  # what follows is the next request's head
             self._head_bytes = 0
@@ -161,8 +216,9 @@ if HttpToolsProtocol is not None:
             super().connection_lost(exc)
 
 
-def protocol_class(settings: Settings):
-    """The guarded protocol with the settings' limits (None without httptools)."""
+def protocol_class(settings: Settings, admit_head: HeadAdmission | None = None):
+    """The guarded protocol with the settings' limits and the app's head check (None
+    without httptools)."""
     if HttpToolsProtocol is None:  # pragma: no cover
         return None
     return type(
@@ -172,13 +228,14 @@ def protocol_class(settings: Settings):
             "max_head_bytes": settings.max_header_bytes,
             "max_headers": settings.max_headers,
             "head_timeout_s": settings.header_timeout_s,
+            "admit_head": staticmethod(admit_head) if admit_head is not None else None,
         },
     )
 
 
-def uvicorn_options(settings: Settings) -> dict:
+def uvicorn_options(settings: Settings, admit_head: HeadAdmission | None = None) -> dict:
     """uvicorn.Config keyword arguments for the edge (`service.app.main` uses them)."""
-    protocol = protocol_class(settings)
+    protocol = protocol_class(settings, admit_head)
     return {
         "http": protocol if protocol is not None else "h11",
         "h11_max_incomplete_event_size": settings.max_header_bytes,

@@ -12,7 +12,10 @@ per concern, in the order a request meets them:
 - admission (`stack`, service/admission.py): a POST that will use the CPU is admitted
   against the one bounded budget before its body is read, or answered 503 `overloaded` with
   a Retry-After from the measured service rate (and `Connection: close`); its `Ticket`
-  (deadline from arrival) is `scope["state"]["ticket"]`, given back when the answer is out;
+  (deadline from arrival) is `scope["state"]["ticket"]`, given back when the answer is out.
+  Under uvicorn the edge admits as the head is parsed (`stack.edge_admission`,
+  service/edge.py), so a burst is refused without starting the app; the middleware admits
+  what the edge did not (TestClient, pipelined requests);
 - metrics (`stack`): requests and latency by endpoint and status, requests in flight;
 - `replies`: the middleware's own error answers, and `X-Model-Version` on every answer.
 """

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from http import HTTPStatus
 
 from starlette.types import Message, Send
 
@@ -24,7 +25,8 @@ class Refusal:
     close: bool = False
 
 
-async def send_refusal(send: Send, refusal: Refusal, version: str | None) -> None:
+def refusal_answer(refusal: Refusal, version: str | None) -> tuple[list, bytes]:
+    """(raw header pairs, body) of a refusal's answer."""
     body = json.dumps(error_body(refusal.code, refusal.message)).encode()
     raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
     if refusal.close:
@@ -33,8 +35,21 @@ async def send_refusal(send: Send, refusal: Refusal, version: str | None) -> Non
         raw.append((k.lower().encode(), v.encode()))
     if version:
         raw.append((b"x-model-version", version.encode()))
+    return raw, body
+
+
+async def send_refusal(send: Send, refusal: Refusal, version: str | None) -> None:
+    raw, body = refusal_answer(refusal, version)
     await send({"type": "http.response.start", "status": refusal.status, "headers": raw})
     await send({"type": "http.response.body", "body": body})
+
+
+def refusal_bytes(refusal: Refusal, version: str | None) -> bytes:
+    """The whole HTTP/1.1 answer, for the edge to write to the socket itself."""
+    raw, body = refusal_answer(refusal, version)
+    head = [b"HTTP/1.1 %d %s" % (refusal.status, HTTPStatus(refusal.status).phrase.encode())]
+    head += [k + b": " + v for k, v in raw]
+    return b"\r\n".join(head) + b"\r\n\r\n" + body
 
 
 def tag_version(send: Send, version: str | None) -> Send:

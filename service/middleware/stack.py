@@ -5,6 +5,7 @@ all (package docstring)."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -19,9 +20,59 @@ from .body_limits import (
 )
 from .drain import drain_refusal
 from .keys import key_refusal
-from .replies import Refusal, send_refusal, tag_version
+from .replies import Refusal, refusal_bytes, send_refusal, tag_version
 
 ENDPOINTS = {"/reconstruct", "/interpolate", "/v1/model", "/healthz", "/readyz", "/metrics"}
+
+
+def head_refusal(scope: Scope, headers: dict[str, str], settings, runtime) -> Refusal | None:
+    """What the head alone refuses, in order: keys, drain, content type, declared length."""
+    limit, what = body_limit(scope["path"], headers, settings)
+    return (
+        key_refusal(scope, headers, settings)
+        or drain_refusal(scope["path"], runtime, settings)
+        or content_type_refusal(scope, headers)
+        or declared_length_refusal(headers, limit, what)
+    )
+
+
+def needs_admission(scope: Scope) -> bool:
+    return scope.get("method") == "POST" and scope["path"] in BODY_TYPES
+
+
+def overloaded(e: Overloaded) -> Refusal:
+    return Refusal(503, "overloaded", e.message, {"Retry-After": str(e.retry_after)}, True)
+
+
+def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
+    """For service/edge.py: admission as soon as a head is parsed, before uvicorn starts
+    the app. Returns the 503 to write when the budget is full (None: let the app run; an
+    admitted request's Ticket is then in `scope["state"]["ticket"]`, for the middleware).
+
+    A burst is then refused at parse speed, not one app task per refusal, and it is
+    admitted in arrival order (docs/BENCHMARKS.md, the bursts). Only a head the other
+    checks pass is admitted here; the others are answered by the middleware as before.
+    """
+
+    def admit(scope: Scope) -> bytes | None:
+        state = fastapi_app.state
+        runtime = getattr(state, "runtime", None)
+        admission = getattr(runtime, "admission", None)
+        if admission is None or not needs_admission(scope):
+            return None
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        if head_refusal(scope, headers, state.settings, runtime) is not None:
+            return None
+        try:
+            scope["state"]["ticket"] = admission.admit()
+        except Overloaded as e:
+            state.metrics.errors.labels("overloaded").inc()
+            state.metrics.requests.labels(scope["path"], "503").inc()
+            state.metrics.latency.labels(scope["path"], "503").observe(0.0)
+            return refusal_bytes(overloaded(e), runtime.version)
+        return None
+
+    return admit
 
 
 class ServiceMiddleware:
@@ -64,32 +115,25 @@ class ServiceMiddleware:
             metrics.errors.labels(refusal.code).inc()
             await send_refusal(send, refusal, version)
 
-        limit, what = body_limit(path, headers, settings)
-        refusal = (
-            key_refusal(scope, headers, settings)
-            or drain_refusal(path, runtime, settings)
-            or content_type_refusal(scope, headers)
-            or declared_length_refusal(headers, limit, what)
-        )
-        if refusal is not None:
-            await refuse(refusal)
-            return
-
-        ticket = None
-        admission = getattr(runtime, "admission", None)
-        if scope.get("method") == "POST" and path in BODY_TYPES and admission is not None:
-            try:
-                ticket = admission.admit()  # at arrival: the headers are in, no body read
-            except Overloaded as e:
-                await refuse(
-                    Refusal(503, "overloaded", e.message, {"Retry-After": str(e.retry_after)}, True)
-                )
-                return
-            scope.setdefault("state", {})["ticket"] = ticket
-        limited_receive, guarded_send = limit_body(
-            receive, send, limit, lambda: refuse(too_large(limit, what))
-        )
+        state = scope.setdefault("state", {})
+        ticket = state.get("ticket")  # taken at the edge when uvicorn serves (edge.py)
         try:
+            refusal = head_refusal(scope, headers, settings, runtime)
+            if refusal is not None:
+                await refuse(refusal)
+                return
+            admission = getattr(runtime, "admission", None)
+            if ticket is None and needs_admission(scope) and admission is not None:
+                try:
+                    ticket = admission.admit()  # at arrival: the headers are in, no body read
+                except Overloaded as e:
+                    await refuse(overloaded(e))
+                    return
+                state["ticket"] = ticket
+            limit, what = body_limit(path, headers, settings)
+            limited_receive, guarded_send = limit_body(
+                receive, send, limit, lambda: refuse(too_large(limit, what))
+            )
             await self.app(scope, limited_receive, tag_version(guarded_send, version))
         finally:
             if ticket is not None:

@@ -11,6 +11,7 @@ import uvicorn
 
 from service import edge
 from service.app import create_app
+from service.middleware.stack import edge_admission
 from tests.harness import free_port
 
 
@@ -25,7 +26,7 @@ class Live:
             port=self.port,
             log_level="warning",
             access_log=False,
-            **edge.uvicorn_options(settings),
+            **edge.uvicorn_options(settings, edge_admission(self.app)),
         )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)

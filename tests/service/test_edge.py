@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from tests.harness import wait_until
 from tests.service.live import Live
 
 
@@ -161,6 +162,31 @@ def test_refused_before_the_body_is_read(make_settings, orientation_png):
             assert b"overloaded" in answer
         finally:
             ticket.drop()
+
+
+def test_admitted_at_the_head_and_given_back_when_the_client_leaves(make_settings):
+    """The edge takes the ticket as soon as the head is parsed (before the app runs); a
+    second request finds the budget full; the first leaving without its body frees it."""
+    settings = make_settings(max_in_flight=1, request_timeout_s=20)
+    head = (
+        b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+        b"Content-Type: multipart/form-data; boundary=b\r\nContent-Length: 1000\r\n\r\n"
+    )
+    with Live(settings) as server:
+        admission = server.app.state.runtime.admission
+        first = server.connect()
+        first.sendall(head)  # admitted, then waits for a body that never comes
+        wait_until(lambda: admission.active == 1, 5, "the first request admitted")
+        with server.connect() as s:
+            s.sendall(head)
+            answer = read_answer(s)
+        assert answer.startswith(b"HTTP/1.1 503"), answer[:300]
+        assert b"connection: close" in answer and b"x-model-version: " in answer
+        first.close()
+        wait_until(lambda: admission.active == 0, 5, "the ticket given back")
+        metrics = server.app.state.metrics.render().decode()
+        assert 'hairnet_admission_total{result="refused",stage="arrival"} 1.0' in metrics
+        assert 'hairnet_requests_total{endpoint="/reconstruct",status="503"} 1.0' in metrics
 
 
 def test_deadline_counts_from_arrival(make_settings, orientation_png):
