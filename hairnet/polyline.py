@@ -9,8 +9,9 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def resample_into(path, k, out, i, arc):
-    """The polyline path[:k] resampled to out[i]: out.shape[1] points, even arc length.
+def resample_into(path, k, out, i, arc, fractions=None):
+    """The polyline path[:k] resampled to out[i]: out.shape[1] points, even arc length
+    (or at `fractions` of its length, (p,) from 0 to 1, e.g. another strand's spacing).
 
     path : (≥ k, 3) float, metres; out : (n, p, 3) float, written at row i
     arc : (≥ k,) float64 scratch (cumulative arc length)
@@ -25,7 +26,7 @@ def resample_into(path, k, out, i, arc):
     total = arc[k - 1]
     seg = 0
     for j in range(p):
-        s = total * j / (p - 1)
+        s = total * (j / (p - 1) if fractions is None else fractions[j])
         while seg < k - 2 and arc[seg + 1] < s:
             seg += 1
         span = arc[seg + 1] - arc[seg] if k > 1 else 0.0

@@ -34,8 +34,11 @@ from hairnet.scalp import grid_scalp
 BATCH = 8
 
 
-def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -> dict:
-    """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on.
+def fit_metrics(
+    model_dir: str, data_dir: str, max_samples: int | None = None, fit_params=None
+) -> dict:
+    """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on
+    (with `fit_params`, a `FitParams`, or the service's defaults).
 
     returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
@@ -55,7 +58,7 @@ def fit_metrics(model_dir: str, data_dir: str, max_samples: int | None = None) -
     valid = np.flatnonzero(scalp.mask.reshape(-1))
     roots = scalp.roots.reshape(-1, 3)[valid].astype(np.float32)
     side = scalp.mask.shape[0]
-    params, fparams = refine.RefineParams(), fit.FitParams()
+    params, fparams = refine.RefineParams(), fit_params or fit.FitParams()
     plan = fit.plan_guides(side, side, valid, fparams)
     samples = [(h, v) for h in range(ds.n_hairstyles) for v in range(ds.n_views)]
     samples = samples[:max_samples] if max_samples is not None else samples
@@ -138,8 +141,43 @@ def fit_markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-if __name__ == "__main__":  # python -m training.fit_eval MODEL DATA [N]
-    import sys
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import dataclasses
 
-    r = fit_metrics(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else None)
+    from service.reconstruct.fit_params import FitParams
+
+    p = argparse.ArgumentParser(
+        prog="python -m training.fit_eval",
+        description="The fitting stage on test shards: reprojection IoU, orientation error "
+        "and Table 2's visible / invisible error, fit off and on, as a Markdown table.",
+    )
+    p.add_argument("model", help="model folder (e.g. models/hairnet-v1)")
+    p.add_argument("data", help="test shard folder (e.g. data/test-v2)")
+    p.add_argument("samples", nargs="?", type=int, help="first N (hairstyle, view) samples")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a FitParams field for this run (repeatable), e.g. --set extend_fraction=0; "
+        "the fields are in service/reconstruct/fit_params.py",
+    )
+    a = p.parse_args(argv)
+    fields = {f.name: f for f in dataclasses.fields(FitParams)}
+    changes = {}
+    for item in a.set:
+        name, _, value = item.partition("=")
+        if name not in fields:
+            p.error(f"--set {item}: FitParams has no field {name!r} ({', '.join(fields)})")
+        kind = type(getattr(FitParams(), name))
+        changes[name] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes))
+    if changes:
+        print("FitParams changed: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
     print(fit_markdown(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

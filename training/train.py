@@ -138,6 +138,12 @@ def parse_args(argv: list[str]) -> tuple[TrainConfig, bool, dict]:
     i = 0
     while i < len(argv):
         arg = argv[i]
+        if arg in ("-h", "--help"):
+            keys = "\n".join(
+                f"  --{f.name} ({types[f.name].__name__}, default {f.default!r})"
+                for f in fields(TrainConfig)
+            )
+            raise SystemExit(f"{__doc__}\nConfig keys:\n{keys}")
         if not arg.startswith("--"):
             raise SystemExit(f"unexpected argument {arg!r}")
         key, _, inline = arg[2:].partition("=")

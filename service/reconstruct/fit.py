@@ -15,23 +15,28 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
    in front of the bust and no more than `top_layer` (1 cm) behind the front-most hair:
    the input's field is the top layer's flow, not that of the hair beneath it.
 3. **Tracing.** From each guide's first top-layer point on the hair region, its path is
-   traced again in 2D (midpoint rule), one step per predicted segment with that
-   segment's own 2D length. Each step keeps the predicted direction where it lies within
-   `max_deviation_deg` of the field and is turned to that angle from the field where it
-   lies further off (the network already follows the field about as closely as the true
-   strands do; a prediction across the flow is turned into it); of the field's two
-   directions the one agreeing with the prediction is taken, which resolves the 180°
-   ambiguity. Each traced point is back-projected at the network's depth of the point it
-   replaces, so the depth along the strand is the network's, re-parametrised by arc
-   length. Tracing stops (a) where the region ends: the strand is shortened there; (b)
-   where the prediction leaves the top layer: the rest keeps the network's shape, moved
-   by the last point's change faded out (smoothstep) over `fade` metres; (c) where the
-   prediction ends with the field still inside the region: the strand goes on along the
-   field at its last depth until the region's edge, by at most `extend_fraction` of its
-   length and `extend_max` metres, and only over hair no predicted strand covers (a layer
-   that ends on other hair keeps its length). A guide seen only off the hair region is cut
-   where it comes into view. Shortened strands keep at least `min_length`. The path is
-   resampled to 100 points by arc length.
+   traced again in 2D, one step per predicted segment with that segment's own 2D length.
+   Each step on the top layer takes the field's direction (within `max_deviation_deg` of
+   it; 0 by default), of its two directions the one agreeing with the prediction, which
+   resolves the 180° ambiguity; steps under the top layer keep the prediction's. The
+   field is read at the predicted points (midpoint rule), and the path is the one that
+   best balances taking those steps against staying at the predicted points
+   (`screen`, a weight on staying: a tridiagonal least-squares solve per strand); the
+   field is then read again where the path now lies and the path solved again
+   (`screen_passes`). Summing the steps instead (`screen` 0) carries every turn into all
+   later points: on the test split that moved the visible points further from the true
+   strands than the unfitted answer was. Each traced point is back-projected at the
+   network's depth of the point it replaces, so the depth along the strand is the
+   network's. Tracing stops (a) where the prediction leaves the region: the rest keeps
+   the network's shape (step 5 then pulls it in), or with `shorten` the strand ends there;
+   (b) where the prediction leaves the top layer: the rest keeps the network's shape,
+   moved by the last point's change faded out (smoothstep) over `fade` metres; (c) where
+   the prediction ends with the field still inside the region: the strand goes on along
+   the field at its last depth until the region's edge, by at most `extend_fraction` of
+   its length and `extend_max` metres, and only over hair no predicted strand covers (a
+   layer that ends on other hair keeps its length). Shortened strands keep at least
+   `min_length`. The path is resampled to 100 points at the prediction's own spacing
+   (fractions of arc length), so a path that did not move keeps every point where it was.
 4. **Blending.** The change (fitted − smoothed prediction, point by point) of a traced
    guide is its own; a guide cell that was not traced takes the Gaussian-weighted (σ =
    `blend_sigma` cells, `blend_radius` cells around) mean of its traced neighbours'

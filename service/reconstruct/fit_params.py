@@ -16,8 +16,11 @@ class FitParams:
     extend_fraction: float = 0.5
     extend_max: float = 0.10
     min_length: float = 0.01
+    screen: float = 0.001  # > 0: traced paths stay near the prediction; 0: integrated
+    screen_passes: int = 2
+    shorten: bool = False  # True: a strand leaving the region ends there
     max_extra_steps: int = 200
-    max_deviation_deg: float = 25.0
+    max_deviation_deg: float = 0.0  # 0: each traced step takes the field's direction
     smooth_sigma: float = 1.5  # points, as refinement smooths (raw steps are noisy)
     pull_sigma: float = 5.0  # points; < 0: no step 5 (outline)
     pull_margin: float = 1.5  # pixels

@@ -49,6 +49,6 @@ def trace(
         guides, v.px, v.depth, v.visible, v.top, cos_phi, sin_phi, hair, cam,
         FOCAL_PX, IMAGE_SIZE / 2, params.fade, params.extend_fraction, params.extend_max,
         params.min_length, params.max_extra_steps, math.cos(dev), math.sin(dev), covered,
-        fitted, traced,
+        params.shorten, params.screen, params.screen_passes, fitted, traced,
     )  # fmt: skip
     return fitted, traced

@@ -65,7 +65,7 @@ def _final(strands, cells, image, fitted=True):
     return refine.reconstruct(offsets, curv, strands[:, 0], BUST, refine.RefineParams())
 
 
-def test_cut_region_shortens_the_strands_that_left_it(hair):
+def test_cut_region_takes_the_strands_out_of_it(hair):
     strands, cells = hair
     image = _input(strands)
     cut = image.copy()
@@ -96,6 +96,34 @@ def test_mirrored_input_turns_the_sweep(hair):
     unfitted = strands[:, -1, 0] - strands[:, 0, 0]
     front = strands[:, 0, 2] > 0.0
     assert np.median(tips[front]) < np.median(unfitted[front]) - 0.02
+
+
+def test_screened_path_balances_steps_against_the_prediction():
+    """`_screened`: a light tether follows the steps, a heavy one the prediction."""
+    from service.reconstruct.trace_kernels import _screened
+
+    steps = np.tile([1.0, 0.0], (5, 1))  # the field says: along columns
+    target = np.stack([np.zeros(5), np.arange(1.0, 6.0)], axis=1)  # predicted: along rows
+    out = np.empty((5, 2))
+    _screened(0.0, 0.0, steps, target, 5, 1e-6, out)
+    np.testing.assert_allclose(out, np.cumsum(steps, axis=0), atol=1e-3)
+    _screened(0.0, 0.0, steps, target, 5, 1e6, out)
+    np.testing.assert_allclose(out, target, atol=1e-3)
+    _screened(0.0, 0.0, steps, target, 5, 0.05, out)
+    assert 0.5 < out[-1, 0] < 4.5 and 0.5 < out[-1, 1] < 4.5  # in between
+
+
+def test_untouched_trace_keeps_the_prediction_point_for_point(hair):
+    """Steps never turned, nothing pulled or extended: the fitted strands are the
+    (smoothed) prediction, each point where it was (the resampling keeps its spacing)."""
+    strands, cells = hair
+    image = _mirror(_input(strands))
+    params = fit.FitParams(max_deviation_deg=180.0, extend_fraction=0.0, pull_sigma=-1.0)
+    plan = fit.plan_guides(32, 32, cells, params)
+    c = fit.change(plan, strands, image, VIEW, BUST, params)
+    assert c.traced > 100
+    moved = c.rows[c.index[c.index >= 0]]
+    assert np.abs(moved).max() < 1e-4
 
 
 def test_same_input_changes_little(hair):
