@@ -10,36 +10,7 @@ from numba import njit
 
 from hairnet.polyline import resample_into
 
-
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _field(cos_phi, sin_phi, c, r, rc, rr):
-    """Unit 2D direction (dcol, drow) of the field at pixel (c, r), turned to agree with
-    the reference vector (rc, rr)."""
-    size = cos_phi.shape[0]
-    ci = min(max(int(math.floor(c)), 0), size - 1)
-    ri = min(max(int(math.floor(r)), 0), size - 1)
-    tc, tr = cos_phi[ri, ci], -sin_phi[ri, ci]  # φ counter-clockwise with image y up
-    if tc * rc + tr * rr < 0:
-        return -tc, -tr
-    return tc, tr
-
-
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _within(uc, ur, fc, fr, cos_dev, sin_dev):
-    """The unit direction u where it is within the deviation of the field's unit f (both
-    (dcol, drow), f·u ≥ 0), else f turned toward u by exactly that deviation."""
-    if uc * fc + ur * fr >= cos_dev:
-        return uc, ur
-    s = sin_dev if fc * ur - fr * uc >= 0.0 else -sin_dev  # which side of f u lies
-    return fc * cos_dev - fr * s, fc * s + fr * cos_dev
-
-
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _in_hair(hair, c, r):
-    size = hair.shape[0]
-    if c < 0 or r < 0 or c >= size or r >= size:
-        return False
-    return hair[int(r), int(c)]
+from . import field_kernels as fk
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
@@ -50,34 +21,6 @@ def _back_project(cam, focal, half, c, r, d, path, k):
     zc = -d - cam[2, 3]
     for a in range(3):
         path[k, a] = cam[0, a] * xc + cam[1, a] * yc + cam[2, a] * zc
-
-
-@njit(cache=True, fastmath=True, nogil=True)
-def _screened(c0, r0, steps, target, n, weight, out):
-    """The 2D path x_1..x_n from the fixed x_0 = (c0, r0) that minimises
-    Σ |x_k+1 − x_k − steps_k|² + weight · Σ |x_k − target_k−1|² (a tridiagonal solve per
-    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]."""
-    for axis in range(2):
-        x0 = c0 if axis == 0 else r0
-        # rows k = 1..n: −x_k−1 + (2 + w) x_k − x_k+1 = d_k−1 − d_k + w t_k, last row 1 + w
-        cp = np.empty(n)
-        dp = np.empty(n)
-        for k in range(n):
-            diag = (1.0 if k == n - 1 else 2.0) + weight
-            rhs = steps[k, axis] + weight * target[k, axis]
-            if k < n - 1:
-                rhs -= steps[k + 1, axis]
-            if k == 0:
-                rhs += x0
-                cp[k] = -1.0 / diag
-                dp[k] = rhs / diag
-            else:
-                m = diag + cp[k - 1]
-                cp[k] = -1.0 / m
-                dp[k] = (rhs + dp[k - 1]) / m
-        out[n - 1, axis] = dp[n - 1]
-        for k in range(n - 2, -1, -1):
-            out[k, axis] = dp[k] - cp[k] * out[k + 1, axis]
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -124,9 +67,9 @@ def trace_strands(
         end under or over other strands); an all-False array extends to the region's edge
     screen : 0: the traced path is the sum of its steps; > 0: the field is read at the
         predicted points and the path balances its steps against staying at them
-        (`_screened`, this weight on staying), so turning a step does not carry every
-        later point sideways; passes : how often the field is read again along the
-        solved path and the path solved again
+        (`field_kernels.screened_path`, this weight on staying), so turning a step does
+        not carry every later point sideways; passes : how often the field is read again
+        along the solved path and the path solved again
     shorten : a strand that leaves the region ends there; False: its rest keeps the
         network's shape, moved by the change and faded out as a hidden rest is
     writes out : (m, p, 3) float32 fitted strands (only where traced); traced : (m,) bool
@@ -145,7 +88,7 @@ def trace_strands(
             if visible[i, j]:
                 if v < 0:
                     v = j
-                if _in_hair(hair, px[i, j, 0], px[i, j, 1]):
+                if fk.in_hair(hair, px[i, j, 0], px[i, j, 1]):
                     a = j
                     break
         if v < 0:
@@ -190,18 +133,18 @@ def trace_strands(
                 if screen > 0.0:
                     bc, br = float(px[i, j, 0]), float(px[i, j, 1])
                 if top[i, j + 1] or step <= 1e-6:
-                    tc, tr = _field(cos_phi, sin_phi, bc, br, rc, rr)  # midpoint rule
-                    tc, tr = _field(
+                    tc, tr = fk.field_at(cos_phi, sin_phi, bc, br, rc, rr)  # midpoint rule
+                    tc, tr = fk.field_at(
                         cos_phi, sin_phi, bc + 0.5 * step * tc, br + 0.5 * step * tr, tc, tr
                     )
                     if step > 1e-6:
-                        tc, tr = _within(sc / step, sr / step, tc, tr, cos_dev, sin_dev)
+                        tc, tr = fk.within(sc / step, sr / step, tc, tr, cos_dev, sin_dev)
                 else:  # under the top layer: the picture shows another strand's flow
                     tc, tr = sc / step, sr / step
                 nc, nr = c + step * tc, r + step * tr
                 if screen > 0.0:
                     nc, nr = float(px[i, j + 1, 0]), float(px[i, j + 1, 1])
-                if not _in_hair(hair, nc, nr):
+                if not fk.in_hair(hair, nc, nr):
                     if not shorten:
                         hidden_from = j + 1
                     break  # the region ends: so does the strand (or its traced part)
@@ -214,24 +157,10 @@ def trace_strands(
                 steps2d += step
                 j += 1
             if screen > 0.0 and n > 0:
-                _screened(px[i, a, 0], px[i, a, 1], steps, px[i, a + 1 :, :], n, screen, xy)
-                for _ in range(passes):  # the field read again where the path now is
-                    bc, br = float(px[i, a, 0]), float(px[i, a, 1])
-                    for q in range(n):
-                        j1 = a + 1 + q
-                        sc, sr = px[i, j1, 0] - px[i, j1 - 1, 0], px[i, j1, 1] - px[i, j1 - 1, 1]
-                        step = math.sqrt(sc * sc + sr * sr)
-                        if top[i, j1] and step > 1e-6:
-                            uc, ur = sc / step, sr / step
-                            tc, tr = _field(cos_phi, sin_phi, bc, br, uc, ur)
-                            tc, tr = _field(
-                                cos_phi, sin_phi, bc + 0.5 * step * tc, br + 0.5 * step * tr,
-                                tc, tr,
-                            )  # fmt: skip
-                            tc, tr = _within(uc, ur, tc, tr, cos_dev, sin_dev)
-                            steps[q, 0], steps[q, 1] = step * tc, step * tr
-                        bc, br = xy[q, 0], xy[q, 1]
-                    _screened(px[i, a, 0], px[i, a, 1], steps, px[i, a + 1 :, :], n, screen, xy)
+                fk.screened_path(
+                    px[i], top[i], a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, screen,
+                    passes, xy,
+                )  # fmt: skip
                 for q in range(n):
                     _back_project(
                         cam, focal, half, xy[q, 0], xy[q, 1], depth[i, a + 1 + q], path, k
@@ -247,14 +176,14 @@ def trace_strands(
                 for _ in range(max_extra):
                     if pc == 0.0 and pr == 0.0:
                         break
-                    tc, tr = _field(cos_phi, sin_phi, c, r, pc, pr)
-                    tc, tr = _field(
+                    tc, tr = fk.field_at(cos_phi, sin_phi, c, r, pc, pr)
+                    tc, tr = fk.field_at(
                         cos_phi, sin_phi, c + 0.5 * step * tc, r + 0.5 * step * tr, tc, tr
                     )
                     nc, nr = c + step * tc, r + step * tr
-                    if not _in_hair(hair, nc, nr):
+                    if not fk.in_hair(hair, nc, nr):
                         break
-                    if _in_hair(covered, nc + 2.0 * tc, nr + 2.0 * tr):  # 2 px ahead
+                    if fk.in_hair(covered, nc + 2.0 * tc, nr + 2.0 * tr):  # 2 px ahead
                         break  # other strands cover it: this one ends where it ends
                     _back_project(cam, focal, half, nc, nr, d_end, path, k)
                     dx = path[k, 0] - path[k - 1, 0]

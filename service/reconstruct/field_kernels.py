@@ -1,0 +1,98 @@
+"""The input's direction field as the compiled tracing reads it (numba), and the
+screened path: the traced steps balanced against staying at the predicted points
+(`service.reconstruct.fit`, step 3). Pixels (col, row) as in `camera_kernels`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def field_at(cos_phi, sin_phi, c, r, rc, rr):
+    """Unit 2D direction (dcol, drow) of the field at pixel (c, r), turned to agree with
+    the reference vector (rc, rr)."""
+    size = cos_phi.shape[0]
+    ci = min(max(int(math.floor(c)), 0), size - 1)
+    ri = min(max(int(math.floor(r)), 0), size - 1)
+    tc, tr = cos_phi[ri, ci], -sin_phi[ri, ci]  # φ counter-clockwise with image y up
+    if tc * rc + tr * rr < 0:
+        return -tc, -tr
+    return tc, tr
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def within(uc, ur, fc, fr, cos_dev, sin_dev):
+    """The unit direction u where it is within the deviation of the field's unit f (both
+    (dcol, drow), f·u ≥ 0), else f turned toward u by exactly that deviation."""
+    if uc * fc + ur * fr >= cos_dev:
+        return uc, ur
+    s = sin_dev if fc * ur - fr * uc >= 0.0 else -sin_dev  # which side of f u lies
+    return fc * cos_dev - fr * s, fc * s + fr * cos_dev
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def in_hair(hair, c, r):
+    """Whether pixel (c, r) lies on the (S, S) bool mask (False outside the image)."""
+    size = hair.shape[0]
+    if c < 0 or r < 0 or c >= size or r >= size:
+        return False
+    return hair[int(r), int(c)]
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def screened_solve(c0, r0, steps, target, n, weight, out):
+    """The 2D path x_1..x_n from the fixed x_0 = (c0, r0) that minimises
+    Σ |x_k+1 − x_k − steps_k|² + weight · Σ |x_k − target_k−1|² (a tridiagonal solve per
+    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]."""
+    for axis in range(2):
+        x0 = c0 if axis == 0 else r0
+        # rows k = 1..n: −x_k−1 + (2 + w) x_k − x_k+1 = d_k−1 − d_k + w t_k, last row 1 + w
+        cp = np.empty(n)
+        dp = np.empty(n)
+        for k in range(n):
+            diag = (1.0 if k == n - 1 else 2.0) + weight
+            rhs = steps[k, axis] + weight * target[k, axis]
+            if k < n - 1:
+                rhs -= steps[k + 1, axis]
+            if k == 0:
+                rhs += x0
+                cp[k] = -1.0 / diag
+                dp[k] = rhs / diag
+            else:
+                m = diag + cp[k - 1]
+                cp[k] = -1.0 / m
+                dp[k] = (rhs + dp[k - 1]) / m
+        out[n - 1, axis] = dp[n - 1]
+        for k in range(n - 2, -1, -1):
+            out[k, axis] = dp[k] - cp[k] * out[k + 1, axis]
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def screened_path(px, top, a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, weight, passes, xy):
+    """The screened path of one strand traced from its point a over n steps.
+
+    px : (p, 2) its predicted pixels; top : (p,) bool its top-layer points; steps : (≥ n,
+    2) the first pass's steps (the field read at the predicted points); the field is read
+    again along the solved path `passes` times and the path solved again; writes xy[:n],
+    the pixels of points a + 1 … a + n.
+    """
+    screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy)
+    for _ in range(passes):
+        bc, br = float(px[a, 0]), float(px[a, 1])
+        for q in range(n):
+            j = a + 1 + q
+            sc, sr = px[j, 0] - px[j - 1, 0], px[j, 1] - px[j - 1, 1]
+            step = math.sqrt(sc * sc + sr * sr)
+            if top[j] and step > 1e-6:
+                uc, ur = sc / step, sr / step
+                tc, tr = field_at(cos_phi, sin_phi, bc, br, uc, ur)  # midpoint rule
+                tc, tr = field_at(
+                    cos_phi, sin_phi, bc + 0.5 * step * tc, br + 0.5 * step * tr, tc, tr
+                )
+                tc, tr = within(uc, ur, tc, tr, cos_dev, sin_dev)
+                steps[q, 0], steps[q, 1] = step * tc, step * tr
+            bc, br = xy[q, 0], xy[q, 1]
+        screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy)
