@@ -1,5 +1,6 @@
 """What the app holds while it runs: the model, its batching queue, its thread pools
-(service/pools.py, closed by `Runtime.stop`), caches, flags.
+(service/pools.py, closed by `Runtime.stop`), the preprocessing's onnxruntime sessions,
+caches, flags.
 
 Created in the app's lifespan (`Runtime.start`), reached by the routers through the
 `RuntimeDep` dependency alias (service/deps.py), so tests can swap it.
@@ -61,6 +62,7 @@ class Runtime:
     formats: dict[str, Any]
     pools: Pools | None = None  # every thread pool (service/pools.py)
     admission: Admission | None = None  # the one admission point (service/admission.py)
+    preprocess_sessions: Any = None  # preprocess.model_sessions.SessionCache, a thread per core
     fit_params: fit.FitParams = field(default_factory=fit.FitParams)
     ready: bool = False
     draining: bool = False
@@ -77,7 +79,9 @@ class Runtime:
 
         from hairnet.formats import FORMATS
 
+        from .cores import cpu_cores
         from .preprocess import intake
+        from .preprocess.model_sessions import SessionCache
 
         intake.set_max_decodes(settings.max_decodes)
 
@@ -122,6 +126,8 @@ class Runtime:
                 settings.retry_after_s,
                 metrics,
             ),
+            # a photo's preprocessing is one request's serial chain of small graphs: all cores
+            preprocess_sessions=SessionCache(cpu_cores()),
         )
         info = model.info
         metrics.info.labels(info.name, info.version, info.precision).set(1)
@@ -133,8 +139,8 @@ class Runtime:
 
     async def warm_up(self) -> None:
         """One batch through the batcher at the default density, one run through every
-        session, the reconstruction and fitting kernels (first runs are slow) and the
-        view estimate's silhouette bank."""
+        session, the reconstruction and fitting kernels (first runs are slow), the view
+        estimate's silhouette bank and the preprocessing's sessions (loaded, not run)."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
         image = np.zeros(IMAGE_SHAPE, np.float32)
@@ -146,6 +152,7 @@ class Runtime:
         await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
         await asyncio.to_thread(fit.warm_up)
         await asyncio.to_thread(view_estimate.warm_up, self.model.bust)  # silhouette bank
+        await asyncio.to_thread(self._load_preprocess_sessions)
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:
@@ -156,6 +163,20 @@ class Runtime:
         await self.batcher.close(timeout=self.settings.drain_timeout_s)
         if self.pools is not None:
             await self.pools.close(timeout=self.settings.drain_timeout_s)
+        if self.preprocess_sessions is not None:
+            self.preprocess_sessions.clear()
+
+    def _load_preprocess_sessions(self) -> None:
+        """The built-in preprocessing models' sessions, so the first photo does not pay for
+        them; a missing file is logged here and answered 503 when a photo needs it."""
+        from .preprocess import errors as pp_errors
+        from .preprocess import model_sessions as ms
+
+        for name in (ms.FACE_DETECTOR, ms.FACE_LANDMARKS, ms.SELFIE):
+            try:
+                self.preprocess_sessions.get(ms.MEDIAPIPE_DIR / name)
+            except pp_errors.ModelUnavailable as exc:
+                log.warning("preprocessing: %s", exc)
 
     @property
     def stages(self):

@@ -77,6 +77,7 @@ def prepare(
     debug: bool,
     view: View | None = None,
     bust=None,
+    sessions=None,
 ) -> Prepared:
     """Upload bytes → network input (runs in a worker thread).
 
@@ -86,6 +87,8 @@ def prepare(
 
     view : for `input=orientation`, the view it was seen from (the `view` form field);
         None: estimated from its label channel against `bust` (when a bust is given)
+    sessions : the preprocessing's onnxruntime sessions (`Runtime.preprocess_sessions`;
+        None: a cache of this process's own)
     """
     from .. import preprocess as pp
 
@@ -105,7 +108,7 @@ def prepare(
             timings["view"] = time.perf_counter() - t1
         return Prepared(image, timings, pngs, view, source)
     s = _preprocess_settings(settings)
-    result = pp.preprocess(data, mask, s, debug_images=debug)
+    result = pp.preprocess(data, mask, s, debug_images=debug, cache=sessions)
     timings = {"preprocess": time.perf_counter() - t0}
     timings |= {f"preprocess.{k}": v / 1000.0 for k, v in result.timings_ms.items() if k != "total"}
     image = np.ascontiguousarray(result.image, np.float32)
@@ -143,4 +146,5 @@ def prepare_job(
     fit : the view is needed (estimated for `input=orientation` when `view` is None)
     """
     bust = runtime.model.bust if fit else None
-    return prepare(data, mask, kind, settings, debug, view, bust), runtime.grids(strands)
+    prepared = prepare(data, mask, kind, settings, debug, view, bust, runtime.preprocess_sessions)
+    return prepared, runtime.grids(strands)

@@ -43,6 +43,11 @@ class SessionCache:
                 sess = self._sessions[path] = self._load(path)
         return sess
 
+    def clear(self) -> None:
+        """Drop every session (their memory goes with the last reference)."""
+        with self._lock:
+            self._sessions.clear()
+
     def _load(self, path: Path):
         from hairnet.onnx_session import onnx_session
 
@@ -58,7 +63,9 @@ _DEFAULT: SessionCache | None = None
 
 
 def default_cache(threads: int = 2) -> SessionCache:
-    """The process-wide cache (created on first call)."""
+    """The process-wide cache (created on first call) for library use (`preprocess`
+    without `cache`: training's photo-made inputs, scripts); the service passes its
+    runtime's own."""
     global _DEFAULT
     if _DEFAULT is None or _DEFAULT.threads != threads:
         _DEFAULT = SessionCache(threads)

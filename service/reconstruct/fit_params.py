@@ -25,7 +25,7 @@ class FitParams:
     pull_sigma: float = 5.0  # points; < 0: no step 5 (outline)
     pull_margin: float = 1.5  # pixels
     pull_slack: float = 2.0  # pixels
-    push_max: float = 10.0  # pixels; 0: the outline is not pushed out
+    push_max: float = 16.0  # pixels; 0: the outline is not pushed out
     pull_bust_margin: float = 0.005
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False

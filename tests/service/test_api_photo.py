@@ -82,3 +82,23 @@ def test_interpolate_photos(client, portrait, photo_answer):
     )
     frame = validated(r, InterpolateResponse)["frames"][0]
     np.testing.assert_allclose(frame["latent"], photo_answer["latent"], atol=1e-5)
+
+
+def test_the_runtime_owns_the_preprocessing_sessions(make_client, portrait, monkeypatch):
+    from service.preprocess import model_sessions
+
+    def no_process_cache(*args, **kwargs):
+        raise AssertionError("the service used the process-wide session cache")
+
+    monkeypatch.setattr(model_sessions, "default_cache", no_process_cache)
+    with make_client(warmup=True) as c:
+        sessions = c.app.state.runtime.preprocess_sessions
+        loaded = {p.name for p in sessions._sessions}
+        assert {model_sessions.FACE_DETECTOR, model_sessions.SELFIE} <= loaded  # at warm-up
+        r = c.post(
+            "/reconstruct",
+            files={"image": ("a.jpg", portrait, "image/jpeg")},
+            data={"strands": "100", "format": "npz"},
+        )
+        assert r.status_code == 200, r.text
+    assert not sessions._sessions  # dropped at shutdown

@@ -161,9 +161,10 @@ def test_dense_grid_uses_guides_and_moves_everything_near_them(hair):
     # dense strands: each the nearest coarse strand moved to its root
     near = np.argmin(((roots[:, None] - strands[None, :, 0]) ** 2).sum(-1), axis=1)
     dstrands = (strands[near] - strands[near, :1] + roots[:, None]).astype(np.float32)
-    plan = fit.plan_guides(96, 96, dcells, fit.FitParams())
+    params = fit.FitParams(push_max=0.0)  # the flow alone: the outline bends strands too
+    plan = fit.plan_guides(96, 96, dcells, params)
     assert 800 < len(plan.strands) < 1024
-    out = fit.fit_strands(dstrands, 96, 96, dcells, image, VIEW, BUST)
+    out = fit.fit_strands(dstrands, 96, 96, dcells, image, VIEW, BUST, params)
     before = rp.reprojection(dstrands, image, VIEW, BUST)["orientation_deg"]
     assert rp.reprojection(out, image, VIEW, BUST)["orientation_deg"] < before - 5
 
