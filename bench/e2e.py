@@ -24,19 +24,7 @@ import httpx
 from bench._common import model_dir, orientation_png, pct, photo_jpeg, server_timing, service
 from hairnet.formats import FORMATS
 from hairnet.model_folder import PRECISIONS
-
-STAGES = (
-    "preprocess",
-    "queue",
-    "encoder",
-    "decoder",
-    "upsample",
-    "strand_decoder",
-    "view",
-    "fit",
-    "reconstruct",
-    "export",
-)
+from service.answers.fields import STAGES
 
 
 def main() -> None:

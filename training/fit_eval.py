@@ -16,6 +16,11 @@ The ground truth's own strands (at the same 32×32 roots) drawn the same way giv
 reprojection metrics' floor: the input was rendered from the generator's dense strands,
 so even the true guide strands do not reach IoU 1 or 0°.
 
+With `strands=N` the reprojection metrics are taken from the answer at N strands, on the
+service's own grid for N (`reconstruct.density`: features upsampled, fitted with guides),
+as a client asking for that density would get it; Table 2 stays at 32×32, where the
+ground truth is, and so does the floor.
+
 `fit_metrics(model_dir, data_dir)` returns the means (and per-sample lists);
 `fit_markdown(result)` writes them as a table.
 """
@@ -35,16 +40,22 @@ BATCH = 8
 
 
 def fit_metrics(
-    model_dir: str, data_dir: str, max_samples: int | None = None, fit_params=None
+    model_dir: str,
+    data_dir: str,
+    max_samples: int | None = None,
+    fit_params=None,
+    strands: int | None = None,
 ) -> dict:
     """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on
-    (with `fit_params`, a `FitParams`, or the service's defaults).
+    (with `fit_params`, a `FitParams`, or the service's defaults); the reprojection at
+    `strands` strands when given (module doc), else at 32×32.
 
     returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
     """
     from service.inference.model import HairNetModel
     from service.reconstruct import fit, refine, reprojection
+    from service.reconstruct.density import GridCache, upsample
 
     from .data import ShardDataset
 
@@ -60,19 +71,42 @@ def fit_metrics(
     side = scalp.mask.shape[0]
     params, fparams = refine.RefineParams(), fit_params or fit.FitParams()
     plan = fit.plan_guides(side, side, valid, fparams)
+    grid = GridCache(bust, scalp)(strands) if strands else None
+    dense_plan = fit.plan_guides(grid.height, grid.width, grid.cells, fparams) if grid else None
     samples = [(h, v) for h in range(ds.n_hairstyles) for v in range(ds.n_views)]
     samples = samples[:max_samples] if max_samples is not None else samples
     per = {m: {k: [] for k in ("iou", "orientation_deg", "visible_m", "invisible_m")}
            for m in ("off", "on")}  # fmt: skip
     floor = {"iou": [], "orientation_deg": []}  # the ground truth's own strands, drawn alike
     fit_s = []
+
+    def _answer(pos, curv, roots, cells, plan, mode, image, view, timed=True) -> np.ndarray:
+        """The service's strands at `cells` (n, 100, 3), fitted when mode is 'on' (the
+        fitting's time kept when `timed`)."""
+        shift = None
+        if mode == "on":
+            t0 = time.perf_counter()
+            guides = refine.absolute(pos, roots, cells, plan.strands)
+            c = fit.change(plan, guides, image, view, bust, fparams)
+            shift = (c.index, c.rows)
+            if timed:
+                fit_s.append(time.perf_counter() - t0)
+        return refine.reconstruct(
+            pos, curv, roots, bust, params, phase_seed=cells, cells=cells, shift=shift
+        )
+
     for start in range(0, len(samples), BATCH):
         chunk = samples[start : start + BATCH]
         raw = np.stack([ds.images[h, v] for h, v in chunk])
         net_in = raw.astype(np.float32) / 255.0  # what training feeds the network
         # the label snapped to {0, 0.5, 1} as an uploaded orientation PNG's is
         inputs = [orientation.from_bgr8(x.transpose(1, 2, 0)) for x in raw]
-        positions, curvatures = model.strand_decode(model.decode(model.encode(net_in)))
+        features = model.decode(model.encode(net_in))
+        positions, curvatures = model.strand_decode(features)
+        if grid is not None:
+            dense = model.strand_decode(
+                np.ascontiguousarray(upsample(features, grid.height, grid.width), np.float32)
+            )
         for g, (h, v) in enumerate(chunk):
             pos = positions[g].reshape(positions.shape[1], -1)
             curv = curvatures[g].reshape(curvatures.shape[1], -1)
@@ -87,18 +121,16 @@ def fit_metrics(
             floor["iou"].append(rep["iou"])
             floor["orientation_deg"].append(rep["orientation_deg"])
             for mode in ("off", "on"):
-                shift = None
-                if mode == "on":
-                    t0 = time.perf_counter()
-                    guides = refine.absolute(pos, roots, valid, plan.strands)
-                    c = fit.change(plan, guides, image, view, bust, fparams)
-                    shift = (c.index, c.rows)
-                    fit_s.append(time.perf_counter() - t0)
-                strands = refine.reconstruct(
-                    pos, curv, roots, bust, params, phase_seed=valid, cells=valid, shift=shift
-                )
-                rep = reprojection.reprojection(strands, image, view, bust, body)
-                dist = np.linalg.norm(strands - truth, axis=-1)
+                answer = _answer(pos, curv, roots, valid, plan, mode, image, view, grid is None)
+                if grid is not None:
+                    d_pos = dense[0][g].reshape(dense[0].shape[1], -1)
+                    d_curv = dense[1][g].reshape(dense[1].shape[1], -1)
+                    drawn = _answer(d_pos, d_curv, grid.roots, grid.cells, dense_plan, mode,
+                                    image, view)  # fmt: skip
+                else:
+                    drawn = answer
+                rep = reprojection.reprojection(drawn, image, view, bust, body)
+                dist = np.linalg.norm(answer - truth, axis=-1)
                 out = per[mode]
                 out["iou"].append(rep["iou"])
                 out["orientation_deg"].append(rep["orientation_deg"])
@@ -114,6 +146,7 @@ def fit_metrics(
         "truth": {k: float(np.nanmean(x)) for k, x in floor.items()},
         "per_sample": per,
         "fit_ms": 1000.0 * float(np.mean(fit_s)) if fit_s else 0.0,
+        "strands": strands,
     }
 
 
@@ -125,9 +158,11 @@ def fit_markdown(result: dict) -> str:
         ("visible position error (cm)", "visible_m", "{:.2f}"),
         ("invisible position error (cm)", "invisible_m", "{:.2f}"),
     ]
+    drawn = f"{result['strands']} strands" if result.get("strands") else "32×32"
     lines = [
         f"Fitting on {result['samples']} test samples ({result['data']}, model "
-        f"{result['model']}); fitting stage {result['fit_ms']:.1f} ms a sample (32×32).",
+        f"{result['model']}); fitting stage {result['fit_ms']:.1f} ms a sample; "
+        f"reprojection at {drawn}, position errors at 32×32.",
         "",
         "| metric | fit off | fit on | ground truth |",
         "| --- | ---: | ---: | ---: |",
@@ -156,6 +191,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("data", help="test shard folder (e.g. data/test-v2)")
     p.add_argument("samples", nargs="?", type=int, help="first N (hairstyle, view) samples")
     p.add_argument(
+        "--strands",
+        type=int,
+        help="take the reprojection metrics from the answer at this many strands (the "
+        "service's grid for it); default: the 32×32 grid of Table 2",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -172,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--set {item}: FitParams has no field {name!r} ({', '.join(fields)})")
         kind = type(getattr(FitParams(), name))
         changes[name] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
-    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes))
+    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes), a.strands)
     if changes:
         print("FitParams changed: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
     print(fit_markdown(r))

@@ -9,6 +9,22 @@ import numpy as np
 from hairnet.camera import View
 from hairnet.model_folder import POINTS
 
+# A /reconstruct answer's timed stages, in the order a request takes them: `view` only for
+# an orientation upload without `view`, `fit` only with fitting, and `total` after them
+# (a photo adds its preprocessing's own stages as `preprocess.NAME`).
+STAGES = (
+    "preprocess",
+    "view",
+    "queue",
+    "encoder",
+    "decoder",
+    "upsample",
+    "strand_decoder",
+    "fit",
+    "reconstruct",
+    "export",
+)
+
 
 def summary(version: str, count: int, height: int, width: int, ms: dict[str, float]) -> dict:
     """The fields every strand answer starts with: model, counts, grid, timings (ms)."""

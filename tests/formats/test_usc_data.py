@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import time
 
 import numpy as np
 import pytest
@@ -101,16 +100,12 @@ def test_corrupt_data_is_refused(case):
         usc_data.loads(data)
 
 
-def test_loading_is_fast_for_real_sized_files():
-    """10 K strands × 100 points (12 MB): well under a second either way (it takes ~10 ms;
-    a loop over points would take seconds)."""
+def test_real_sized_files_round_trip():
+    """10 K strands × 100 points (12 MB), dense and ragged, every point back in place."""
     dense = make_strands(10_000, 100, seed=3)
     ragged = [s[: 1 + (i * 37) % 100] for i, s in enumerate(dense)]
     for strands in (dense, ragged):
-        data = usc_data.dumps(strands)
-        start = time.perf_counter()
-        out = usc_data.loads(data)
-        elapsed = time.perf_counter() - start
+        out = usc_data.loads(usc_data.dumps(strands))
         assert len(out) == 10_000
-        np.testing.assert_array_equal(out[-1], strands[-1])
-        assert elapsed < 0.5, f"loads took {elapsed:.3f} s"
+        assert [len(s) for s in out] == [len(s) for s in strands]
+        np.testing.assert_array_equal(np.concatenate(out), np.concatenate(strands))

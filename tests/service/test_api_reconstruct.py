@@ -13,6 +13,7 @@ import pytest
 
 from hairnet.bust import Bust
 from hairnet.formats import arrays, cem_hair, gltf, usc_data
+from service.answers.fields import STAGES
 from service.schemas import ReconstructResponse
 from tests.service.svc_helpers import assert_error, upload, validated
 
@@ -36,18 +37,11 @@ def test_json_answer_fields(answer):
     assert all(-1.0 <= v <= 1.0 for v in answer["latent"])
     strands = np.asarray(answer["strands"])
     assert strands.shape == (1000, 100, 3)
-    for stage in (
-        "preprocess",
-        "queue",
-        "encoder",
-        "decoder",
-        "upsample",
-        "strand_decoder",
-        "reconstruct",
-        "export",
-        "total",
-    ):
-        assert answer["timings"][stage] >= 0, stage
+    optional = {"view", "fit"}  # an upload without `view`, or fitting, adds them
+    for stage in [*STAGES, "total"]:
+        assert stage in optional or answer["timings"][stage] >= 0, stage
+    ordered = [s for s in answer["timings"] if s in STAGES]
+    assert ordered == [s for s in STAGES if s in answer["timings"]]
 
 
 def test_strands_are_outside_the_bust_and_rooted(answer, dev_model_dir):

@@ -52,8 +52,8 @@ def test_bilinear_matrix_half_pixel():
     np.testing.assert_allclose(a @ x, np.clip((np.arange(64) + 0.5) / 2 - 0.5, 0, 31), atol=1e-5)
 
 
-def test_upsample_matches_torch_when_available():
-    torch = pytest.importorskip("torch")
+def test_upsample_matches_torch():
+    import torch  # the [train] extra, installed with the tests
     f = np.random.default_rng(0).normal(size=(2, 5, 32, 32)).astype(np.float32)
     for h in (32, 34, 97, 173):
         ref = torch.nn.functional.interpolate(
