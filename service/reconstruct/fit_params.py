@@ -26,6 +26,7 @@ class FitParams:
     pull_margin: float = 1.5  # pixels
     pull_slack: float = 2.0  # pixels
     push_max: float = 16.0  # pixels; 0: the outline is not pushed out
+    push_sigma: float = 20.0  # points: a pushed strand bends out as one arc
     pull_bust_margin: float = 0.005
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False

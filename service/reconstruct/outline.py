@@ -35,11 +35,12 @@ def _move_at_depth(
     cam: np.ndarray,
     bust: Bust,
     params: FitParams,
+    is_push: np.ndarray,
 ) -> np.ndarray:
     """The points `at` (strand, point indices, K each; camera depth (K,)) moved to pixel
     (to_col, to_row) (K,) at their own depth, forward along their ray where that would put
-    them inside the bust; their neighbours along the strand follow by the move smoothed
-    (σ = `pull_sigma` points). Only the strands with a moved point are touched."""
+    them inside the bust; the strand bends to follow (`_bend_pulled`, and `_bend_pushed`
+    for the points `is_push` (K,) bool). Only the strands with a moved point are touched."""
     half = IMAGE_SIZE / 2
     xc = (to_col - half) * depth / FOCAL_PX - cam[0, 3]  # trace_kernels._back_project
     yc = -(to_row - half) * depth / FOCAL_PX - cam[1, 3]
@@ -50,15 +51,46 @@ def _move_at_depth(
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     ck.before_bust(moved, np.ones(moved.shape[:2], np.bool_), cam, ell, params.pull_bust_margin)
     rows, local = np.unique(at[0], return_inverse=True)
-    shift = np.zeros((len(rows), strands.shape[1], 3), np.float32)
-    shift[local, at[1]] = moved[0] - strands[at]
-    hit = np.zeros(shift.shape[:2], np.bool_)
-    hit[local, at[1]] = True
-    shift = np.where(hit[..., None], shift, smooth(shift, params.pull_sigma))
-    shift[:, 0] = 0.0
+    total = np.zeros((len(rows), strands.shape[1], 3), np.float32)
+    for group, bend in ((~is_push, _bend_pulled), (is_push, _bend_pushed)):
+        if group.any():
+            k = (local[group], at[1][group])
+            move = np.zeros_like(total)
+            move[k] = moved[0][group] - strands[at[0][group], at[1][group]]
+            hit = np.zeros(move.shape[:2], np.float32)
+            hit[k] = 1.0
+            total += bend(move, hit, params)
+    total[:, 0] = 0.0
     out = strands.copy()
-    out[rows] += shift
+    out[rows] += total
     return out
+
+
+def _bend_pulled(move: np.ndarray, hit: np.ndarray, params: FitParams) -> np.ndarray:
+    """Each hit point (hit (r, p) 1.0) by its own move (r, p, 3), its neighbours by the
+    moves smoothed along the strand (σ = `pull_sigma` points): every pulled point lands."""
+    return np.where(hit[..., None] > 0, move, smooth(move, params.pull_sigma))
+
+
+def _bend_pushed(move: np.ndarray, hit: np.ndarray, params: FitParams) -> np.ndarray:
+    """The hit points' moves averaged along the strand (σ = `push_sigma` points, a
+    normalised Gaussian), faded beyond the last hit as a lone point's Gaussian falls off:
+    a strand that touches the outline at a few points bends out as one arc instead of a
+    spike at each (measured: docs/BENCHMARKS.md)."""
+    sigma, p = params.push_sigma, move.shape[1]
+    weight = _blur(hit, sigma)
+    lone = np.zeros((1, p), np.float32)
+    lone[0, p // 2] = 1.0
+    fade = np.minimum(weight / _blur(lone, sigma).max(), 1.0)
+    mean = np.stack([_blur(move[..., d], sigma) for d in range(3)], -1)
+    return mean / np.maximum(weight, 1e-12)[..., None] * fade[..., None]
+
+
+def _blur(a: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of (n, p) float32 along its rows, nothing beyond the ends (a
+    normalised average must not see mirrored hits)."""
+    r = max(1, int(np.ceil(3 * sigma)))
+    return cv2.GaussianBlur(a, (2 * r + 1, 1), sigma, borderType=cv2.BORDER_CONSTANT)
 
 
 def _toward(px: np.ndarray, col: np.ndarray, row: np.ndarray, extra: float):
@@ -124,4 +156,4 @@ def to_outline(
     if is_push.any():
         pc, pr = _toward(pts, ec[r, c], er[r, c], -params.pull_margin)
         to_c, to_r = np.where(is_push, pc, to_c), np.where(is_push, pr, to_r)
-    return _move_at_depth(strands, at, depth[at], to_c, to_r, cam, bust, params)
+    return _move_at_depth(strands, at, depth[at], to_c, to_r, cam, bust, params, is_push)
