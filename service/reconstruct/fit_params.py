@@ -24,7 +24,7 @@ class FitParams:
     smooth_sigma: float = 1.5  # points, as refinement smooths (raw steps are noisy)
     pull_sigma: float = 5.0  # points; < 0: no step 5 (outline)
     pull_margin: float = 1.5  # pixels
-    pull_slack: float = 2.0  # pixels
+    pull_slack: float = 0.5  # pixels
     push_max: float = 16.0  # pixels; 0: the outline is not pushed out
     push_sigma: float = 20.0  # points: a pushed strand bends out as one arc
     pull_bust_margin: float = 0.005
