@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -24,6 +26,18 @@ from .cores import cpu_cores
 from .settings import Settings
 
 log = logging.getLogger("hairnet.service")
+
+
+def _lower_priority(nice: int) -> None:
+    """Run the calling pool thread `nice` steps below the event loop (Linux: a thread's
+    own priority), so the loop that admits, refuses and answers /healthz gets a core
+    when the stages fill them all."""
+    if nice > 0 and hasattr(os, "setpriority"):
+        tid = threading.get_native_id()
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + nice)
+        except OSError as exc:  # a sandbox may refuse it; the pool still works
+            log.warning("pool thread priority not lowered: %s", exc)
 
 
 @dataclass
@@ -40,12 +54,16 @@ class Pools:
     def start(cls, settings: Settings, cores: int | None = None) -> Pools:
         """The pools for `settings` on `cores` cores (default: those this process may use)."""
         cores = cpu_cores() if cores is None else max(1, cores)
+
+        def pool(threads: int, name: str) -> ThreadPoolExecutor:
+            return ThreadPoolExecutor(
+                threads, f"hairnet-{name}", _lower_priority, (settings.stage_nice,)
+            )
+
         return cls(
-            stages=ThreadPoolExecutor(cores, thread_name_prefix="hairnet-stage"),
-            model=ThreadPoolExecutor(settings.workers, thread_name_prefix="hairnet-model"),
-            refine=ThreadPoolExecutor(cores, thread_name_prefix="hairnet-refine")
-            if cores > 1
-            else None,
+            stages=pool(cores, "stage"),
+            model=pool(settings.workers, "model"),
+            refine=pool(cores, "refine") if cores > 1 else None,
             refine_threads=cores,
         )
 

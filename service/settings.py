@@ -61,6 +61,13 @@ class Settings(AccessSettings):
         description="numpy's BLAS threads (feature upsampling); more spin and slow the model.",
     )
     warmup: bool = Field(True, description="Run one batch before turning ready.")
+    stage_nice: int = Field(
+        0,
+        ge=0,
+        le=19,
+        description="Nice steps the pool threads (stages, model workers, refinement) run "
+        "below the event loop, which admits, refuses and answers /healthz (0: the same).",
+    )
 
     # ---------------------------------------------------------------- batching
     workers: int = Field(

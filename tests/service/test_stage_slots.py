@@ -108,3 +108,20 @@ def test_pools_are_sized_from_the_settings_and_closed(make_settings):
                     pool.submit(print)
 
     asyncio.run(main())
+
+
+@pytest.mark.parametrize("nice", [0, 3])
+def test_pool_threads_run_stage_nice_steps_below_the_loop(make_settings, nice):
+    import os
+
+    def own_priority() -> int:
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    base = own_priority()
+    pools = Pools.start(make_settings(stage_nice=nice), cores=2)
+    try:
+        for pool in pools.executors:
+            assert pool.submit(own_priority).result(timeout=10) == min(base + nice, 19)
+    finally:
+        asyncio.run(pools.close(timeout=5))
+    assert own_priority() == base  # the caller's own thread is untouched
