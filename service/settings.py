@@ -62,7 +62,7 @@ class Settings(AccessSettings):
     )
     warmup: bool = Field(True, description="Run one batch before turning ready.")
     stage_nice: int = Field(
-        0,
+        5,
         ge=0,
         le=19,
         description="Nice steps the pool threads (stages, model workers, refinement) run "

@@ -46,7 +46,7 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
 5. **Pulled in** (before the blending, on every guide, traced or not): points drawn more
    than `pull_slack` px outside the region on any layer, not hidden by the bust, go to
    `pull_margin` px inside the nearest hair pixel at their depth; outline points more
-   than `pull_slack` px inside the region's edge go out to it (`to_outline`).
+   than `pull_margin` + `pull_slack` px inside the region's edge go out to it (`to_outline`).
 
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
 Its cost is in docs/BENCHMARKS.md (bench/fit.py).

@@ -108,8 +108,8 @@ def to_outline(
     Pulled in: every point but the root drawn more than `pull_slack` px outside the hair
     region, on any layer (the outline is all layers'), not hidden by the bust, goes to
     `pull_margin` px inside the nearest hair pixel. Pushed out: a visible point on the
-    answer's own outline that lies more than `pull_slack` (and at most `push_max`) px
-    inside the region's edge goes to `pull_margin` px short of it.
+    answer's own outline that lies more than `pull_margin` + `pull_slack` (and at most
+    `push_max`) px inside the region's edge goes to `pull_margin` px short of it.
 
     strands : (m, p, 3) float32 metres; hair : (S, S) bool
     returns : (m, p, 3) float32
@@ -133,7 +133,10 @@ def to_outline(
         rim = (drawn > 0) & (cv2.erode(drawn, np.ones((3, 3), np.uint8)) == 0)
         ec, er, in_dist = nearest_pixel(~hair)
         inside = in_dist[row, col]
-        push = rim[row, col] & (inside > params.pull_slack) & (inside <= params.push_max)
+        # pushed only when that takes it out by more than the slack (its target lies
+        # `pull_margin` px short of the edge)
+        reach = inside - params.pull_margin
+        push = rim[row, col] & (reach > params.pull_slack) & (inside <= params.push_max)
     move = pull | push
     move[:, 0] = False
     at = np.nonzero(move)
