@@ -54,6 +54,7 @@ def test_bilinear_matrix_half_pixel():
 
 def test_upsample_matches_torch():
     import torch  # the [train] extra, installed with the tests
+
     f = np.random.default_rng(0).normal(size=(2, 5, 32, 32)).astype(np.float32)
     for h in (32, 34, 97, 173):
         ref = torch.nn.functional.interpolate(
