@@ -75,7 +75,10 @@ montage: setup-dev
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
 	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
-	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=115: the chunk's time budget
+	    --lr $(LR) --min_lr 1e-6 \
+	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
+# a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0
+LR ?= 8e-5
 
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
