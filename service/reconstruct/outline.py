@@ -77,20 +77,24 @@ def _bend_pushed(move: np.ndarray, hit: np.ndarray, params: FitParams) -> np.nda
     normalised Gaussian), faded beyond the last hit as a lone point's Gaussian falls off:
     a strand that touches the outline at a few points bends out as one arc instead of a
     spike at each (measured: docs/BENCHMARKS.md)."""
-    sigma, p = params.push_sigma, move.shape[1]
+    sigma = params.push_sigma
     weight = _blur(hit, sigma)
-    lone = np.zeros((1, p), np.float32)
-    lone[0, p // 2] = 1.0
-    fade = np.minimum(weight / _blur(lone, sigma).max(), 1.0)
-    mean = np.stack([_blur(move[..., d], sigma) for d in range(3)], -1)
-    return mean / np.maximum(weight, 1e-12)[..., None] * fade[..., None]
+    fade = np.minimum(weight / _kernel(sigma).max(), 1.0)  # 1 at a lone hit
+    mean = _blur(move, sigma) / np.maximum(weight, 1e-12)[..., None]
+    return mean * fade[..., None]
+
+
+def _kernel(sigma: float) -> np.ndarray:
+    """The Gaussian `_blur` applies, (2r + 1, 1) float64 summing to 1."""
+    r = max(1, int(np.ceil(3 * sigma)))
+    return cv2.getGaussianKernel(2 * r + 1, sigma)
 
 
 def _blur(a: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur of (n, p) float32 along its rows, nothing beyond the ends (a
-    normalised average must not see mirrored hits)."""
-    r = max(1, int(np.ceil(3 * sigma)))
-    return cv2.GaussianBlur(a, (2 * r + 1, 1), sigma, borderType=cv2.BORDER_CONSTANT)
+    """Gaussian blur along the rows of (n, p) or (n, p, 3) float32 (the channels at once),
+    nothing beyond the ends (a normalised average must not see mirrored hits)."""
+    k = _kernel(sigma)
+    return cv2.sepFilter2D(a, -1, k, np.ones(1), borderType=cv2.BORDER_CONSTANT)
 
 
 def _toward(px: np.ndarray, col: np.ndarray, row: np.ndarray, extra: float):
