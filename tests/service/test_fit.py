@@ -317,17 +317,27 @@ def test_outline_short_of_a_wider_region_is_pushed_out(hair):
 
 
 def test_a_strand_pushed_at_two_points_bends_out_as_one_arc():
-    from service.reconstruct.outline import _bend_pulled, _bend_pushed
+    from service.reconstruct import outline_kernels
+    from service.reconstruct.outline import _pull_kernel, _push_kernel
 
-    move = np.zeros((1, 100, 3), np.float32)
-    hit = np.zeros((1, 100), np.float32)
-    move[0, [40, 50], 0] = 0.01  # 1 cm out, at two points of the strand
-    hit[0, [40, 50]] = 1.0
     params = fit.FitParams()
-    arc = _bend_pushed(move, hit, params)[0, :, 0]
+    strands = np.zeros((1, 100, 3), np.float32)
+    strand, point = np.zeros(2, np.int64), np.array([40, 50])
+    target = np.float32([[0.01, 0, 0], [0.01, 0, 0]])  # 1 cm out, at two points
+
+    def bent(pushed: bool) -> np.ndarray:
+        out = strands.copy()
+        outline_kernels.bend_strands(
+            strands, strand, point, target, np.full(2, pushed), 2,
+            _pull_kernel(params.pull_sigma, 100), _push_kernel(params.push_sigma), out,
+        )  # fmt: skip
+        return out[0, :, 0]
+
+    arc = bent(pushed=True)
     np.testing.assert_allclose(arc[40:51], 0.01, rtol=1e-3)  # no dip between the points
     assert arc[99] < 0.25 * 0.01 and arc[0] < 0.25 * 0.01  # faded toward root and tip
     assert np.all(np.diff(arc[50:]) <= 1e-9)
     # pulled points each land exactly, and the strand between them sags
-    spikes = _bend_pulled(move, hit, params)[0, :, 0]
+    spikes = bent(pushed=False)
     assert spikes[40] == spikes[50] == np.float32(0.01) and spikes[45] < 0.8 * 0.01
+    assert spikes[0] == 0.0  # the root stays
