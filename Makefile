@@ -75,10 +75,12 @@ montage: setup-dev
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
 	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
-	    --lr $(LR) --min_lr 1e-6 \
+	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
 # a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0
 LR ?= 8e-5
+# EMA=0.999: validate, keep and export the weights' moving average (0: the raw weights)
+EMA ?= 0
 
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous

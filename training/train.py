@@ -11,6 +11,12 @@ Single process (CPU, or one GPU with device=cuda):
 `training.onnx_weights`) with a fresh optimiser and schedule: the shipped model is the
 resume point between machines, where checkpoints are not kept. The folder's model.json
 fixes the network configuration; a config or command line that asks for another is refused.
+The starting weights are validated first (step 0), so a chunk's best checkpoint is never
+worse than where it started.
+
+`--ema_decay D` (> 0) keeps an exponential moving average of the weights (D a step): it is
+what is validated, kept as the best and exported, while the raw weights train on; it
+smooths out the step-to-step noise that a restarted schedule adds.
 
 Any config key can be overridden as `--key value` (dashes or underscores; a bare `--flag`
 sets a bool to true); unknown keys are refused. The resolved config is saved in every
@@ -32,7 +38,8 @@ is covered by tests (a 2-rank gloo run on the smoke config was checked by hand).
 The run directory `out_dir` gets:
     log.jsonl        one JSON object per log line (train) and per validation (val)
     ckpt-latest.pt   every ckpt_interval steps and at the end (time budget, SIGTERM, max_steps)
-    ckpt-best.pt     the lowest validation position error so far
+    ckpt-best.pt     the lowest validation position error so far (the averaged weights
+                     with ema_decay); ckpt-latest.pt holds the raw ones and the average
 
 Speed (docs/SPEC.md §10, 2 threads, forward + backward + Adam, batch 32): paper size 4 img/s fp32,
 26–28 img/s with channels_last + bf16; half width at 128 px 16 img/s fp32, 64–80 img/s.
@@ -95,6 +102,9 @@ class TrainConfig:
     beta1: float = 0.9
     beta2: float = 0.999
     grad_clip: float = 1.0  # 0 = off
+    # > 0: the weights' exponential moving average (this decay a step) is what is
+    # validated, kept as the best and exported; the raw weights go on training
+    ema_decay: float = 0.0
     max_steps: int = 100_000
     # system
     device: str = "cpu"  # cpu | cuda
@@ -340,8 +350,15 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
     )  # fmt: skip
     step, best_val, images_seen, train_seconds = 0, float("inf"), 0, 0.0
     last_val: dict = {}
+    ema = None
+    if cfg.ema_decay > 0:
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema_decay))
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
+        if ema is not None and "ema" in ckpt:
+            ema.load_state_dict(ckpt["ema"])
         optimizer.load_state_dict(ckpt["optimizer"])
         step, best_val = ckpt["step"], ckpt["best_val"]
         images_seen, train_seconds = ckpt["images_seen"], ckpt["train_seconds"]
@@ -362,9 +379,14 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         print(f"val: {val_data.describe()}", file=sys.stderr)
         (out_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
 
-    def state() -> dict:
+    def weights() -> torch.nn.Module:
+        """What is validated, kept as the best and exported."""
+        return ema.module if ema is not None else raw_model
+
+    def state(model_weights: torch.nn.Module) -> dict:
         return {
-            "model": raw_model.state_dict(),
+            "model": model_weights.state_dict(),
+            "ema": ema.state_dict() if ema is not None else None,
             "optimizer": optimizer.state_dict(),
             "model_args": asdict(cfg.model_config()),
             "config": asdict(cfg),
@@ -393,11 +415,14 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
 
     def validate() -> None:
         nonlocal best_val, last_val
-        last_val = evaluate(raw_model, criterion, val_data, cfg)
-        write_log({"kind": "val", "step": step, "time": time.time(), **last_val})
+        last_val = evaluate(weights(), criterion, val_data, cfg)
+        extra = {}
+        if ema is not None:  # the raw weights beside their average: what averaging buys
+            extra["raw_pos_err"] = evaluate(raw_model, criterion, val_data, cfg)["pos_err"]
+        write_log({"kind": "val", "step": step, "time": time.time(), **last_val, **extra})
         if last_val["pos_err"] < best_val:
             best_val = last_val["pos_err"]
-            save_checkpoint(out_dir / "ckpt-best.pt", state())
+            save_checkpoint(out_dir / "ckpt-best.pt", state(weights()))
 
     # -------------------------------------------------------------- the loop
     bar = None
@@ -405,6 +430,8 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.max_steps, initial=step, dynamic_ncols=True, desc="train")
+    if master and cfg.init and step == 0:
+        validate()  # the starting point: the chunk's best must beat it to be kept
     model.train()
     reason = "max_steps"
     t_log, img_log = time.time(), 0
@@ -427,6 +454,8 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
             if cfg.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             optimizer.step()
+            if ema is not None:
+                ema.update_parameters(raw_model)
             step += 1
             images_seen += cfg.batch_size * world
             img_log += cfg.batch_size * world
@@ -445,7 +474,7 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
             if master and step % cfg.eval_interval == 0:
                 validate()
             if master and step % cfg.ckpt_interval == 0:
-                save_checkpoint(out_dir / "ckpt-latest.pt", state())
+                save_checkpoint(out_dir / "ckpt-latest.pt", state(raw_model))
 
             over_time = cfg.max_minutes > 0 and time.time() - t_start > 60.0 * cfg.max_minutes
             if ddp:  # every rank must leave the loop at the same step
@@ -467,7 +496,7 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
     if master:
         if step % cfg.eval_interval != 0:
             validate()
-        save_checkpoint(out_dir / "ckpt-latest.pt", state())
+        save_checkpoint(out_dir / "ckpt-latest.pt", state(raw_model))
         summary.update(best_val_pos_err=best_val, images_seen=images_seen, val=last_val)
         summary["train_seconds"] = train_seconds
         write_log({"kind": "end", "time": time.time(), **summary})

@@ -269,3 +269,24 @@ def test_beats_counts_hairstyles_below_the_baseline():
     per_hair = {"m": {1: 0.1, 2: 0.3, 3: 0.2}, "avg": {1: 0.2, 2: 0.2, 3: 0.25}}
     assert beats(per_hair, "avg") == {"m": 2 / 3}
     assert beats(per_hair, "missing") == {}
+
+
+def test_ema_is_validated_kept_and_resumed(shards, tmp_path):
+    """With ema_decay the average is what ckpt-best holds, it differs from the raw weights
+    it follows, and a resumed run ends with the same average as a straight one."""
+    straight = train(*config(shards, tmp_path / "a", "--ema_decay", "0.5"))
+    latest = torch.load(tmp_path / "a" / "ckpt-latest.pt", weights_only=False)
+    best = torch.load(tmp_path / "a" / "ckpt-best.pt", weights_only=False)
+    raw, avg = latest["model"], latest["ema"]
+    name = next(k for k in raw if k.endswith("weight"))
+    assert not torch.equal(raw[name], avg[f"module.{name}"])  # averaged, not the raw weights
+    assert best["step"] in (3, 6)
+    vals = [json.loads(x) for x in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
+    assert all(x["raw_pos_err"] > 0 for x in vals if x["kind"] == "val")
+    torch.testing.assert_close(best["model"][name], best["ema"][f"module.{name}"])
+    train(*config(shards, tmp_path / "b", "--ema_decay", "0.5", "--max_steps", "3"))
+    cfg, resume, overrides = config(shards, tmp_path / "b", "--resume")
+    assert train(cfg, resume, overrides)["step"] == straight["step"]
+    resumed = torch.load(tmp_path / "b" / "ckpt-latest.pt", weights_only=False)["ema"]
+    for k, v in avg.items():
+        torch.testing.assert_close(resumed[k], v, rtol=0, atol=1e-6, msg=k)
