@@ -21,7 +21,7 @@ while running) holds a reference, so the budget is given back only when the CPU 
 free again.
 
 Metrics: `hairnet_admission_total{stage, result}` (result: admitted, refused, expired;
-stage: arrival, read, preprocess, view, model, reconstruct, serialise), `hairnet_admitted`
+stage: arrival, read, preprocess, model, reconstruct, serialise), `hairnet_admitted`
 (requests in progress), `hairnet_service_rate` (completions per second).
 """
 

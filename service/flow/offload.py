@@ -101,23 +101,3 @@ async def run_jobs(
                 ticket.admission.count("model", "refused")
             raise
     return outs
-
-
-async def run_jobs_beside(
-    runtime: Runtime, jobs: list[StrandJob], ticket: Ticket, stage: str, fn, *args
-) -> tuple[list[StrandOutput], float, object]:
-    """`run_jobs` and fn(*args) in a stage thread at the same time: CPU work that the
-    model does not need runs on another core while the model works.
-
-    returns (outputs, the model's seconds from now, fn's result); an error of either is
-    raised (the other runs to its end, its result dropped)
-    """
-    t0 = time.perf_counter()
-
-    async def model() -> tuple[list[StrandOutput], float]:
-        outs = await run_jobs(runtime, jobs, ticket)
-        return outs, time.perf_counter() - t0
-
-    side = in_thread(ticket, fn, *args, pool=runtime.stages, stage=stage)
-    (outs, seconds), result = await asyncio.gather(model(), side)
-    return outs, seconds, result

@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -98,10 +98,15 @@ def prepare(
             raise invalid("mask cannot be combined with input=orientation (the label is the mask)")
         image = pp.orientation_upload(data, _intake_limits(settings, min_side=1))
         pngs = orientation_pngs(image) if debug else None
-        prepared = Prepared(image, {"preprocess": time.perf_counter() - t0}, pngs, view, "form")
+        timings = {"preprocess": time.perf_counter() - t0}
+        source = "form"
         if view is None and bust is not None:
-            return with_label_view(prepared, bust)
-        return prepared
+            from ..reconstruct.view import estimate_view
+
+            t1 = time.perf_counter()
+            view, source = estimate_view(image, bust), "label"
+            timings["view"] = time.perf_counter() - t1
+        return Prepared(image, timings, pngs, view, source)
     s = _preprocess_settings(settings)
     result = pp.preprocess(data, mask, s, debug_images=debug, cache=sessions)
     timings = {"preprocess": time.perf_counter() - t0}
@@ -110,17 +115,6 @@ def prepare(
     crop = _photo_crop(data, result.pose.crop, s) if debug else None
     pngs = dict(result.debug_png) if debug else None
     return Prepared(image, timings, pngs, result.view, "pose", crop)
-
-
-def with_label_view(prepared: Prepared, bust) -> Prepared:
-    """An orientation input's view estimated from its label channel against `bust`
-    (`service.reconstruct.view`), timed as the `view` stage (runs in a worker thread)."""
-    from ..reconstruct.view import estimate_view
-
-    t0 = time.perf_counter()
-    view = estimate_view(prepared.image, bust)
-    timings = {**prepared.timings, "view": time.perf_counter() - t0}
-    return replace(prepared, view=view, view_source="label", timings=timings)
 
 
 def _photo_crop(data: bytes, crop: np.ndarray, s) -> np.ndarray:

@@ -23,7 +23,7 @@ from ..answers.json_body import answer_json
 from ..answers.strand_files import BINARY_CONTENT, answer_file
 from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..flow import deliver, prepare
-from ..flow.offload import in_thread, run_jobs, run_jobs_beside
+from ..flow.offload import in_thread, run_jobs
 from ..inference.strand_jobs import StrandJob
 from ..schemas import DEFAULT_STRANDS, ERROR_RESPONSES, FormatName, InputKind, ReconstructResponse
 from ..uploads import check_strands, parse_view, read_upload, strict_reconstruct_form
@@ -91,21 +91,14 @@ async def reconstruct(
     data = await read_upload(image, "image", settings)
     mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug
-    # an orientation input's view comes from its label alone: estimated beside the model
-    label_view = wants_view and input == "orientation" and given_view is None
     prepared, grid = await in_thread(
         ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
-        given_view, wants_view and not label_view, pool=runtime.stages, stage="preprocess",
+        given_view, wants_view, pool=runtime.stages, stage="preprocess",
     )  # fmt: skip
+    t_queue = time.perf_counter()
     job = StrandJob(image=prepared.image, grid=grid)
-    if label_view:
-        (out,), t_model, prepared = await run_jobs_beside(
-            runtime, [job], ticket, "view", prepare.with_label_view, prepared, runtime.model.bust
-        )
-    else:
-        t_queue = time.perf_counter()
-        (out,) = await run_jobs(runtime, [job], ticket)
-        t_model = time.perf_counter() - t_queue
+    (out,) = await run_jobs(runtime, [job], ticket)
+    t_model = time.perf_counter() - t_queue
     target = deliver.FitTarget(prepared.image, prepared.view) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
