@@ -38,6 +38,17 @@ def project_points(points, cam, focal, half, px, depth):
             px[i, j, 1] = half - cy * inv
 
 
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def back_project(cam, focal, half, c, r, d, out, k):
+    """The world point at pixel (c, r) and camera depth d (`project_points` undone) into
+    out[k] (out : (K, 3))."""
+    xc = (c - half) * d / focal - cam[0, 3]
+    yc = -(r - half) * d / focal - cam[1, 3]
+    zc = -d - cam[2, 3]
+    for a in range(3):
+        out[k, a] = cam[0, a] * xc + cam[1, a] * yc + cam[2, a] * zc
+
+
 @njit(cache=True, fastmath=True, nogil=True)
 def rasterise(px, depth, spacing, zbuf, dcol, drow):
     """Depth buffer of polylines: each segment sampled at ≤ `spacing` px, the nearest

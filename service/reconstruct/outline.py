@@ -11,6 +11,7 @@ from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
 from . import camera_kernels as ck
 from . import outline_kernels as ok
 from .fit_params import FitParams
+from .refine import gaussian_weights
 
 
 def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -24,13 +25,6 @@ def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     )
     rows, cols = np.nonzero(mask)  # labels number the zero (mask) pixels in raster order
     return cols[labels - 1] + 0.5, rows[labels - 1] + 0.5, dist.astype(np.float64)
-
-
-def _pull_kernel(sigma: float, p: int) -> np.ndarray:
-    """`hairnet.strands.smooth`'s kernel for p-point strands, (2r + 1,) float32."""
-    radius = min(int(np.ceil(3 * sigma)), p - 1)
-    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    return (k / k.sum()).astype(np.float32)
 
 
 def _push_kernel(sigma: float) -> np.ndarray:
@@ -71,17 +65,22 @@ def to_outline(
         rim = (drawn > 0) & (cv2.erode(drawn, np.ones((3, 3), np.uint8)) == 0)
     strand, point = np.empty(m * p, np.int64), np.empty(m * p, np.int64)
     target, pushed = np.empty((m * p, 3), np.float32), np.empty(m * p, np.bool_)
+    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     count = ok.outline_moves(
-        strands, px, depth, out_dist, hc, hr, in_dist, ec, er, rim, cam,
-        np.ascontiguousarray(bust.ellipsoids, np.float64), FOCAL_PX, IMAGE_SIZE / 2,
-        params.pull_slack, params.pull_margin, params.push_max, params.tolerance,
-        params.pull_bust_margin, strand, point, target, pushed,
+        strands, px, depth, out_dist, hc, hr, in_dist, ec, er, rim, cam, ell, FOCAL_PX,
+        IMAGE_SIZE / 2, params.pull_slack, params.pull_margin, params.push_max,
+        params.tolerance, strand, point, target, pushed,
     )  # fmt: skip
     if count == 0:
         return strands
+    # a point moved over the head at its depth would be inside it (and push-out would
+    # throw it back): it comes forward along its ray to lie on the bust instead
+    moved = np.ones((1, count), np.bool_)
+    ck.before_bust(target[None, :count], moved, cam, ell, params.pull_bust_margin)
     out = strands.copy()
+    pull_k = gaussian_weights(params.pull_sigma, p).astype(np.float32)  # as `smooth`'s
     ok.bend_strands(
-        strands, strand, point, target, pushed, count,
-        _pull_kernel(params.pull_sigma, p), _push_kernel(params.push_sigma), out,
+        strands, strand, point, target, pushed, count, pull_k,
+        _push_kernel(params.push_sigma), out,
     )  # fmt: skip
     return out

@@ -11,11 +11,13 @@ from numba import njit
 
 from hairnet.collide import bust_spaces, first_hit
 
+from .camera_kernels import back_project
+
 
 @njit(cache=True, fastmath=True, nogil=True)
 def outline_moves(
     points, px, depth, out_dist, hc, hr, in_dist, ec, er, rim, cam, ell, focal, half,
-    slack, margin, push_max, tol, bust_margin, strand, point, target, pushed,
+    slack, margin, push_max, tol, strand, point, target, pushed,
 ):  # fmt: skip
     """The points to move and their targets, in strand-then-point order (roots never move).
 
@@ -24,8 +26,7 @@ def outline_moves(
     `margin` + `slack` and at most `push_max` px inside (`in_dist`), to `margin` px short
     of the nearest non-hair pixel (ec, er). Only points in the image that the bust does
     not hide (`camera_kernels.visible_points` with no hair in front) move. A target is the
-    pixel's point at the point's own depth, brought along its ray to `bust_margin` metres
-    in front of the bust where it would lie inside or behind it.
+    pixel's point at the point's own depth.
 
     points : (m, p, 3) float32 metres; px (m, p, 2), depth (m, p): their projection
     out_dist, hc, hr, in_dist, ec, er : (S, S) float64; rim : (S, S) bool
@@ -55,23 +56,8 @@ def outline_moves(
             else:
                 gc, gr, extra = hc[row, col] - pc, hr[row, col] - pr, margin
             on = 1.0 + extra / max(math.sqrt(gc * gc + gr * gr), 1e-9)
-            tc, tr = pc + on * gc, pr + on * gr
-            xc = (tc - half) * d / focal - cam[0, 3]  # trace_kernels._back_project
-            yc = -(tr - half) * d / focal - cam[1, 3]
-            zc = -d - cam[2, 3]
-            wx = cam[0, 0] * xc + cam[1, 0] * yc + cam[2, 0] * zc
-            wy = cam[0, 1] * xc + cam[1, 1] * yc + cam[2, 1] * zc
-            wz = cam[0, 2] * xc + cam[1, 2] * yc + cam[2, 2] * zc
-            # a point moved over the head at its depth would be inside it (and push-out
-            # would throw it back): it comes forward along its ray to lie on the bust
-            vx, vy, vz = wx - o[0], wy - o[1], wz - o[2]
-            first, _ = first_hit(vx, vy, vz, q, cq, inv, 1.0)
-            if first < 1.0:
-                length = math.sqrt(vx * vx + vy * vy + vz * vz)
-                f = max(first - bust_margin / max(length, 1e-9), 0.0)
-                wx, wy, wz = o[0] + f * vx, o[1] + f * vy, o[2] + f * vz
+            back_project(cam, focal, half, pc + on * gc, pr + on * gr, d, target, k)
             strand[k], point[k], pushed[k] = i, j, push
-            target[k, 0], target[k, 1], target[k, 2] = wx, wy, wz
             k += 1
     return k
 

@@ -11,16 +11,7 @@ from numba import njit
 from hairnet.polyline import resample_into
 
 from . import field_kernels as fk
-
-
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _back_project(cam, focal, half, c, r, d, path, k):
-    """The world point at pixel (c, r) and camera depth d into path[k]."""
-    xc = (c - half) * d / focal - cam[0, 3]
-    yc = -(r - half) * d / focal - cam[1, 3]
-    zc = -d - cam[2, 3]
-    for a in range(3):
-        path[k, a] = cam[0, a] * xc + cam[1, a] * yc + cam[2, a] * zc
+from .camera_kernels import back_project
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -152,7 +143,7 @@ def trace_strands(
                 steps[n, 0], steps[n, 1] = step * tc, step * tr
                 n += 1
                 if screen <= 0.0:
-                    _back_project(cam, focal, half, c, r, depth[i, j + 1], path, k)
+                    back_project(cam, focal, half, c, r, depth[i, j + 1], path, k)
                     k += 1
                 steps2d += step
                 j += 1
@@ -162,9 +153,7 @@ def trace_strands(
                     passes, xy,
                 )  # fmt: skip
                 for q in range(n):
-                    _back_project(
-                        cam, focal, half, xy[q, 0], xy[q, 1], depth[i, a + 1 + q], path, k
-                    )
+                    back_project(cam, focal, half, xy[q, 0], xy[q, 1], depth[i, a + 1 + q], path, k)
                     k += 1
                 c, r = xy[n - 1, 0], xy[n - 1, 1]
             if j == p - 1 and hidden_from < 0:
@@ -185,7 +174,7 @@ def trace_strands(
                         break
                     if fk.in_hair(covered, nc + 2.0 * tc, nr + 2.0 * tr):  # 2 px ahead
                         break  # other strands cover it: this one ends where it ends
-                    _back_project(cam, focal, half, nc, nr, d_end, path, k)
+                    back_project(cam, focal, half, nc, nr, d_end, path, k)
                     dx = path[k, 0] - path[k - 1, 0]
                     dy = path[k, 1] - path[k - 1, 1]
                     dz = path[k, 2] - path[k - 1, 2]

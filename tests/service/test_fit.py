@@ -318,7 +318,8 @@ def test_outline_short_of_a_wider_region_is_pushed_out(hair):
 
 def test_a_strand_pushed_at_two_points_bends_out_as_one_arc():
     from service.reconstruct import outline_kernels
-    from service.reconstruct.outline import _pull_kernel, _push_kernel
+    from service.reconstruct.outline import _push_kernel
+    from service.reconstruct.refine import gaussian_weights
 
     params = fit.FitParams()
     strands = np.zeros((1, 100, 3), np.float32)
@@ -329,7 +330,8 @@ def test_a_strand_pushed_at_two_points_bends_out_as_one_arc():
         out = strands.copy()
         outline_kernels.bend_strands(
             strands, strand, point, target, np.full(2, pushed), 2,
-            _pull_kernel(params.pull_sigma, 100), _push_kernel(params.push_sigma), out,
+            gaussian_weights(params.pull_sigma, 100).astype(np.float32),
+            _push_kernel(params.push_sigma), out,
         )  # fmt: skip
         return out[0, :, 0]
 
