@@ -11,7 +11,9 @@
 together), against the service with its default admission settings, once with
 `Expect: 100-continue` (the body follows the server's go-ahead) and once without; per N: the
 answers by status, their latencies (p50 / p99 / max), how many 503s carried Retry-After,
-and /healthz latency polled during the burst. `--hostile`: the bad-input catalogue
+and /healthz latency polled during the burst; then the same bursts against
+`bench/refusing_server.py`, which answers every head at once: the client's own floor.
+`--hostile`: the bad-input catalogue
 (tests/service/bad_inputs.py), slow-header connections and an oversized header, while
 /healthz is polled; its p50 / p99 / max.
 
@@ -33,6 +35,7 @@ this process (the load clients), from /proc and `time.process_time`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import http.client
 import os
 import statistics
@@ -289,6 +292,35 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
     print(f"  {probe.summary()}")
 
 
+@contextlib.contextmanager
+def refusing_server():
+    """`python -m bench.refusing_server` on a free port; yields its URL."""
+    import subprocess
+    import sys
+
+    from tests.harness import free_port, wait_until
+
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "bench.refusing_server", str(port)])
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_until(lambda: _answers(url), 30, "bench.refusing_server")
+        yield url
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _answers(url: str) -> bool:
+    host, port = url.removeprefix("http://").split(":")
+    try:
+        conn = http.client.HTTPConnection(host, int(port), timeout=1)
+        conn.request("GET", "/healthz")
+        return conn.getresponse().status == 200
+    except OSError:
+        return False
+
+
 def hostile(url: str) -> None:
     """The bad-input catalogue, slow heads and an oversized header while /healthz is
     polled."""
@@ -348,16 +380,22 @@ def main() -> None:
     a = p.parse_args()
     folder = model_dir(a.model)
     if a.burst:
+        sizes = list(map(int, a.burst.split(",")))
         env = {"HAIRNET_MODEL_DIR": str(folder), "HAIRNET_PRECISION": a.precision}
         with service(env) as server:
             print(f"model {folder} ({a.precision}), default admission settings")
             burst(server.url, 4, a.strands, a.format, expect=True)  # warm
-            for n in map(int, a.burst.split(",")):
+            for n in sizes:
                 for expect in (True, False):
                     burst(server.url, n, a.strands, a.format, expect)
                     time.sleep(2)
             if a.hostile:
                 hostile(server.url)
+        print("the client's floor: the same bursts against bench/refusing_server.py")
+        with refusing_server() as url:
+            for n in sizes:
+                for expect in (True, False):
+                    burst(url, n, a.strands, a.format, expect)
         return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format

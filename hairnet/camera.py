@@ -68,34 +68,36 @@ def random_view(rng: np.random.Generator, long_hair: bool = False) -> View:
     return View(float(rx), float(ry), float(rz), float(tx), float(ty), float(tz))
 
 
-def _rot_x(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _rot_y(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def _rot_z(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+def rotation(view: View) -> np.ndarray:
+    """(3, 3) float64 R_y(ry) · R_x(rx) · R_z(rz), multiplied out (a view search builds
+    thousands of cameras a request)."""
+    cx, sx = math.cos(math.radians(view.rx)), math.sin(math.radians(view.rx))
+    cy, sy = math.cos(math.radians(view.ry)), math.sin(math.radians(view.ry))
+    cz, sz = math.cos(math.radians(view.rz)), math.sin(math.radians(view.rz))
+    return np.array(
+        [
+            [cy * cz + sy * sx * sz, sy * sx * cz - cy * sz, sy * cx],
+            [cx * sz, cx * cz, -sx],
+            [cy * sx * sz - sy * cz, sy * sz + cy * sx * cz, cy * cx],
+        ]
+    )
 
 
 def model_matrix(view: View) -> np.ndarray:
     """(4, 4) float64 matrix M that takes world points into the camera's scene."""
     m = np.eye(4)
-    m[:3, :3] = _rot_y(view.ry) @ _rot_x(view.rx) @ _rot_z(view.rz)
-    m[:3, 3] = m[:3, :3] @ np.array([0.0, -HEAD_DROP, 0.0]) + [view.tx, view.ty, view.tz]
+    m[:3, :3] = rotation(view)
+    m[:3, 3] = m[:3, 1] * -HEAD_DROP + [view.tx, view.ty, view.tz]  # R · (0, −drop, 0) + t
     return m
 
 
 def camera_matrix(view: View) -> np.ndarray:
     """(3, 4) float64 [R | t]: world point p → camera point R · p + t, metres (the form
     compiled kernels take)."""
-    m = model_matrix(view)
-    return np.column_stack([m[:3, :3], m[:3, 3] - [0.0, 0.0, CAMERA_Z]])
+    cam = np.empty((3, 4))
+    cam[:, :3] = rotation(view)
+    cam[:, 3] = cam[:, 1] * -HEAD_DROP + [view.tx, view.ty, view.tz - CAMERA_Z]
+    return cam
 
 
 def to_camera(points: np.ndarray, view: View) -> np.ndarray:

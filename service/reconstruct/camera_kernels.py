@@ -134,26 +134,88 @@ def before_bust(points, moved, cam, ell, margin):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def silhouette(cam, ell, face, focal, size, out):
+def _bust_boxes(cam, ell, focal, size):
+    """Per ellipsoid the grid cells its silhouette can touch: (K, 4) int64 row and column
+    ranges [r0, r1) × [c0, c1) of a size×size grid over the 256-px image, from the 8
+    corners of its axis-aligned box projected (the projection of a convex body in front of
+    the camera lies in that of its box's corners), widened by a cell; the whole grid when a
+    corner is not in front of the camera."""
+    k_ = ell.shape[0]
+    box = np.empty((k_, 4), np.int64)
+    scale = 256.0 / size
+    for e in range(k_):
+        c_lo, c_hi, r_lo, r_hi = np.inf, -np.inf, np.inf, -np.inf
+        behind = False
+        for corner in range(8):
+            x = ell[e, 0] + (ell[e, 3] if corner & 1 else -ell[e, 3])
+            y = ell[e, 1] + (ell[e, 4] if corner & 2 else -ell[e, 4])
+            z = ell[e, 2] + (ell[e, 5] if corner & 4 else -ell[e, 5])
+            d = -(cam[2, 0] * x + cam[2, 1] * y + cam[2, 2] * z + cam[2, 3])
+            if d <= 1e-6:
+                behind = True
+                break
+            col = 128.0 + (cam[0, 0] * x + cam[0, 1] * y + cam[0, 2] * z + cam[0, 3]) * focal / d
+            row = 128.0 - (cam[1, 0] * x + cam[1, 1] * y + cam[1, 2] * z + cam[1, 3]) * focal / d
+            c_lo, c_hi = min(c_lo, col), max(c_hi, col)
+            r_lo, r_hi = min(r_lo, row), max(r_hi, row)
+        if behind:
+            box[e, 0], box[e, 1], box[e, 2], box[e, 3] = 0, size, 0, size
+            continue
+        # cell c is sampled at (c + 0.5)·scale: the cells whose centres lie in the range
+        box[e, 0] = max(int(math.floor(r_lo / scale - 0.5)) - 1, 0)
+        box[e, 1] = min(max(int(math.ceil(r_hi / scale - 0.5)) + 2, 0), size)
+        box[e, 2] = max(int(math.floor(c_lo / scale - 0.5)) - 1, 0)
+        box[e, 3] = min(max(int(math.ceil(c_hi / scale - 0.5)) + 2, 0), size)
+    return box
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def silhouette(cam, ell, face, focal, weights, out):
     """Where the bust covers the 256-px image, sampled on a size×size grid of pixel
-    centres, and where the front of its face ellipsoid is what is seen.
+    centres, and where the front of its face ellipsoid is what is seen, scored by
+    `weights` (a view search scores without drawing).
 
     cam : (3, 4) float64; ell : (K, 6) float64; face : index of the face ellipsoid
-    writes out : (2, size, size) float32 0 / 1: [0] bust, [1] front half of the face
+    weights : (2, size, size) float32 per cell: [0] if the bust covers it, [1] if the
+        face's front half does
+    writes out : (2, size, size) float32 0 / 1, [0] bust, [1] front half of the face;
+        nothing when out is empty (0, 0, 0)
+    returns : the sum of the weights of the covered cells, float64
     """
+    size = weights.shape[1]
+    draw = out.size > 0
+    if draw:
+        out[:] = 0.0
     o, q, cq, inv = bust_spaces(cam, ell)
+    box = _bust_boxes(cam, ell, focal, size)
     scale = 256.0 / size
-    for r in range(size):
-        for c in range(size):
+    total = 0.0
+    for r in range(box[:, 0].min(), box[:, 1].max()):  # no cell outside every box is hit
+        for c in range(box[:, 2].min(), box[:, 3].max()):
             ux = ((c + 0.5) * scale - 128.0) / focal
             uy = -((r + 0.5) * scale - 128.0) / focal
             wx = ux * cam[0, 0] + uy * cam[1, 0] - cam[2, 0]  # R^T (ux, uy, −1)
             wy = ux * cam[0, 1] + uy * cam[1, 1] - cam[2, 1]
             wz = ux * cam[0, 2] + uy * cam[1, 2] - cam[2, 2]
-            best, part = first_hit(wx, wy, wz, q, cq, inv, np.inf)
-            out[0, r, c] = 1.0 if part >= 0 else 0.0
-            front = False
-            if part == face:
-                z = o[2] + best * wz
-                front = z > ell[face, 2] + 0.3 * ell[face, 5]
-            out[1, r, c] = 1.0 if front else 0.0
+            best, part = np.inf, -1
+            for e in range(q.shape[0]):  # `first_hit`, over the ellipsoids whose box holds it
+                if r < box[e, 0] or r >= box[e, 1] or c < box[e, 2] or c >= box[e, 3]:
+                    continue
+                ax, ay, az = wx * inv[e, 0], wy * inv[e, 1], wz * inv[e, 2]
+                a2 = ax * ax + ay * ay + az * az
+                b = ax * q[e, 0] + ay * q[e, 1] + az * q[e, 2]
+                disc = b * b - a2 * cq[e]
+                if disc > 0:
+                    t = (-b - math.sqrt(disc)) / a2
+                    if 0 < t < best:
+                        best, part = t, e
+            if part < 0:
+                continue
+            total += weights[0, r, c]
+            front = part == face and o[2] + best * wz > ell[face, 2] + 0.3 * ell[face, 5]
+            if front:
+                total += weights[1, r, c]
+            if draw:
+                out[0, r, c] = 1.0
+                out[1, r, c] = 1.0 if front else 0.0
+    return total

@@ -7,16 +7,19 @@ it covers (hair pixels cost nothing: hair may hide the bust or lie beyond it), a
 a point for each pixel of the face's front half labelled hair less one labelled body
 (the bust is symmetric: only the face tells a head turned left from right, or front
 from back), on a 64×64 grid. A bank of bust silhouettes over a coarse grid of views (ry
-every 15°, tx and ty every 5 cm, tz every 15 cm; built once, about 1–2 s) gives the best
+every 15°, tx and ty every 5 cm, tz every 15 cm; built once per bust) gives the best
 start by one matrix product; a pattern search over all six parameters (steps halved three
-times) refines it with fresh silhouettes (about 0.2 ms each). About 20 ms a request on
-the project's 2 busy cores. Weak on ry: the turn of the head is told by the face alone.
+times) refines it, scoring each view by casting only the rays that can meet the bust
+(`camera_kernels.silhouette` without drawing) and each view once. Its cost is in
+docs/BENCHMARKS.md (bench/e2e.py's `view` column). Weak on ry: the turn of the head is
+told by the face alone.
 """
 
 from __future__ import annotations
 
 import threading
 
+import cv2
 import numpy as np
 
 from hairnet.bust import Bust
@@ -57,12 +60,14 @@ def check_view(values: dict[str, float]) -> View:
 
 FACE = 1  # the face ellipsoid of the project's bust (hairnet.bust: cranium, face, …)
 FACE_WEIGHT = 0.5
+_NO_MAPS = np.empty((0, 0, 0), np.float32)  # `silhouette` scores without drawing
+_NO_WEIGHTS = np.zeros((2, SIZE, SIZE), np.float32)  # … or draws without scoring
 
 
 def _render(view: View, ell: np.ndarray) -> np.ndarray:
     """(2·SIZE²,) float32: bust silhouette, then the face's front half."""
     out = np.empty((2, SIZE, SIZE), np.float32)
-    camera_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, SIZE, out)
+    camera_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, _NO_WEIGHTS, out)
     return out.ravel()
 
 
@@ -96,9 +101,10 @@ def _views_bank(bust: Bust) -> tuple[np.ndarray, np.ndarray]:
 def _weights(label: np.ndarray) -> np.ndarray:
     """(2·SIZE²,) float32: per bust pixel +1 on background, −1 on body; per face pixel
     ±FACE_WEIGHT on hair / body (a face is rarely all hidden by hair)."""
-    f = label.shape[0] // SIZE
-    body = (label == LABEL_BODY).reshape(SIZE, f, SIZE, f).mean(axis=(1, 3))
-    background = (label == LABEL_BACKGROUND).reshape(SIZE, f, SIZE, f).mean(axis=(1, 3))
+    def share(mask: np.ndarray) -> np.ndarray:  # of each SIZE-grid cell's pixels
+        return cv2.resize(mask.astype(np.float32), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
+
+    body, background = share(label == LABEL_BODY), share(label == LABEL_BACKGROUND)
     hair = 1.0 - body - background
     w = np.concatenate([(background - body).ravel(), FACE_WEIGHT * (hair - body).ravel()])
     return w.astype(np.float32)
@@ -118,8 +124,15 @@ def estimate_view(image: np.ndarray, bust: Bust) -> View:
     hi = np.array([_SEARCH[n][1] for n in NAMES]) * 1.5
     hi[5] = 0.2
 
+    w_maps = w.reshape(2, SIZE, SIZE)
+    scores: dict[bytes, float] = {}  # the search comes back to views it has scored
+
     def score(v: np.ndarray) -> float:
-        return float(_render(View.from_array(v), ell) @ w)
+        key = v.tobytes()
+        if key not in scores:
+            cam = camera_matrix(View.from_array(v))
+            scores[key] = camera_kernels.silhouette(cam, ell, FACE, FOCAL_PX, w_maps, _NO_MAPS)
+        return scores[key]
 
     s = score(best)
     steps = _STEPS.copy()

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from hairnet.camera import FOCAL_PX, View, model_matrix, pixel_rays, project
+from hairnet.camera import (
+    FOCAL_PX,
+    View,
+    camera_matrix,
+    model_matrix,
+    pixel_rays,
+    project,
+    rotation,
+)
 
 
 def test_focal_length_matches_the_spec():
@@ -29,6 +37,28 @@ def test_view_order_is_translate_ry_rx_rz_drop():
     # yaw +90° turns the face (+z) toward +x
     r = model_matrix(View(ry=90))[:3, :3]
     np.testing.assert_allclose(r @ [0, 0, 1], [1, 0, 0], atol=1e-12)
+
+
+def test_rotation_is_ry_then_rx_then_rz():
+    def axis(k: int, deg: float) -> np.ndarray:  # right-handed rotation about axis k
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        i, j = [a for a in range(3) if a != k]
+        r = np.eye(3)
+        r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+        return r if k != 1 else r.T  # about y, z × x = y: the sine's sign flips
+
+    for rx, ry, rz in [(10, 30, -5), (-25, 170, 28), (0, -90, 0), (3, 0, 0)]:
+        v = View(rx=rx, ry=ry, rz=rz, tx=0.1, ty=-0.2, tz=-0.4)
+        want = axis(1, ry) @ axis(0, rx) @ axis(2, rz)
+        np.testing.assert_allclose(rotation(v), want, atol=1e-12)
+        cam = camera_matrix(v)
+        np.testing.assert_allclose(cam[:, :3], want, atol=1e-12)
+        world = np.array([0.05, 1.8, 0.1])
+        np.testing.assert_allclose(
+            cam[:, :3] @ world + cam[:, 3],
+            want @ (world - [0, 1.7, 0]) + [0.1, -0.2, -0.4 - 1.3],
+            atol=1e-12,
+        )
 
 
 def test_pixel_rays_hit_the_points_that_project_to_their_pixel():
