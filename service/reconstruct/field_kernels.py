@@ -43,15 +43,14 @@ def in_hair(hair, c, r):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def screened_solve(c0, r0, steps, target, n, weight, out):
+def screened_solve(c0, r0, steps, target, n, weight, out, cp, dp):
     """The 2D path x_1..x_n from the fixed x_0 = (c0, r0) that minimises
     Σ |x_k+1 − x_k − steps_k|² + weight · Σ |x_k − target_k−1|² (a tridiagonal solve per
-    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]."""
+    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]; cp, dp : (≥ n,)
+    float64 scratch (a strand's solves share them)."""
     for axis in range(2):
         x0 = c0 if axis == 0 else r0
         # rows k = 1..n: −x_k−1 + (2 + w) x_k − x_k+1 = d_k−1 − d_k + w t_k, last row 1 + w
-        cp = np.empty(n)
-        dp = np.empty(n)
         for k in range(n):
             diag = (1.0 if k == n - 1 else 2.0) + weight
             rhs = steps[k, axis] + weight * target[k, axis]
@@ -79,7 +78,8 @@ def screened_path(px, top, a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, weig
     again along the solved path `passes` times and the path solved again; writes xy[:n],
     the pixels of points a + 1 … a + n.
     """
-    screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy)
+    cp, dp = np.empty(n), np.empty(n)
+    screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, dp)
     for _ in range(passes):
         bc, br = float(px[a, 0]), float(px[a, 1])
         for q in range(n):
@@ -95,4 +95,4 @@ def screened_path(px, top, a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, weig
                 tc, tr = within(uc, ur, tc, tr, cos_dev, sin_dev)
                 steps[q, 0], steps[q, 1] = step * tc, step * tr
             bc, br = xy[q, 0], xy[q, 1]
-        screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy)
+        screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, dp)

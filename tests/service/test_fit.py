@@ -105,11 +105,11 @@ def test_screened_path_balances_steps_against_the_prediction():
     steps = np.tile([1.0, 0.0], (5, 1))  # the field says: along columns
     target = np.stack([np.zeros(5), np.arange(1.0, 6.0)], axis=1)  # predicted: along rows
     out = np.empty((5, 2))
-    screened_solve(0.0, 0.0, steps, target, 5, 1e-6, out)
+    screened_solve(0.0, 0.0, steps, target, 5, 1e-6, out, np.empty(5), np.empty(5))
     np.testing.assert_allclose(out, np.cumsum(steps, axis=0), atol=1e-3)
-    screened_solve(0.0, 0.0, steps, target, 5, 1e6, out)
+    screened_solve(0.0, 0.0, steps, target, 5, 1e6, out, np.empty(5), np.empty(5))
     np.testing.assert_allclose(out, target, atol=1e-3)
-    screened_solve(0.0, 0.0, steps, target, 5, 0.05, out)
+    screened_solve(0.0, 0.0, steps, target, 5, 0.05, out, np.empty(5), np.empty(5))
     assert 0.5 < out[-1, 0] < 4.5 and 0.5 < out[-1, 1] < 4.5  # in between
 
 
