@@ -128,11 +128,14 @@ def bust_spaces(cam, ell):
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
-def first_hit(vx, vy, vz, q, cq, inv, limit):
-    """The first bust hit along o + t·v (v a world direction, o the camera centre of
-    `bust_spaces`), 0 < t < limit: (t, ellipsoid index) or (limit, −1)."""
+def first_hit_among(vx, vy, vz, q, cq, inv, limit, among):
+    """The first hit along o + t·v (v a world direction, o the camera centre of
+    `bust_spaces`), 0 < t < limit, of the ellipsoids whose bit is set in the int `among`
+    (−1: all): (t, ellipsoid index) or (limit, −1)."""
     best, part = limit, -1
     for e in range(q.shape[0]):
+        if not (among >> e) & 1:
+            continue
         ax, ay, az = vx * inv[e, 0], vy * inv[e, 1], vz * inv[e, 2]
         a2 = ax * ax + ay * ay + az * az
         b = ax * q[e, 0] + ay * q[e, 1] + az * q[e, 2]
@@ -142,3 +145,10 @@ def first_hit(vx, vy, vz, q, cq, inv, limit):
             if 0 < t < best:
                 best, part = t, e
     return best, part
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def first_hit(vx, vy, vz, q, cq, inv, limit):
+    """The first bust hit along o + t·v, 0 < t < limit: (t, ellipsoid index) or
+    (limit, −1) (`first_hit_among` all ellipsoids)."""
+    return first_hit_among(vx, vy, vz, q, cq, inv, limit, -1)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hairnet.collide import bust_spaces, first_hit
+from hairnet.collide import bust_spaces, first_hit, first_hit_among
 
 MAX_SUBSTEPS = 64  # samples of one segment in the depth buffer (a segment ≤ 45 px)
 
@@ -175,7 +175,8 @@ def silhouette(cam, ell, face, focal, weights, out):
     centres, and where the front of its face ellipsoid is what is seen, scored by
     `weights` (a view search scores without drawing).
 
-    cam : (3, 4) float64; ell : (K, 6) float64; face : index of the face ellipsoid
+    cam : (3, 4) float64; ell : (K ≤ 63, 6) float64 (a cell's ellipsoids are a bit mask);
+    face : index of the face ellipsoid
     weights : (2, size, size) float32 per cell: [0] if the bust covers it, [1] if the
         face's front half does
     writes out : (2, size, size) float32 0 / 1, [0] bust, [1] front half of the face;
@@ -197,18 +198,11 @@ def silhouette(cam, ell, face, focal, weights, out):
             wx = ux * cam[0, 0] + uy * cam[1, 0] - cam[2, 0]  # R^T (ux, uy, −1)
             wy = ux * cam[0, 1] + uy * cam[1, 1] - cam[2, 1]
             wz = ux * cam[0, 2] + uy * cam[1, 2] - cam[2, 2]
-            best, part = np.inf, -1
-            for e in range(q.shape[0]):  # `first_hit`, over the ellipsoids whose box holds it
-                if r < box[e, 0] or r >= box[e, 1] or c < box[e, 2] or c >= box[e, 3]:
-                    continue
-                ax, ay, az = wx * inv[e, 0], wy * inv[e, 1], wz * inv[e, 2]
-                a2 = ax * ax + ay * ay + az * az
-                b = ax * q[e, 0] + ay * q[e, 1] + az * q[e, 2]
-                disc = b * b - a2 * cq[e]
-                if disc > 0:
-                    t = (-b - math.sqrt(disc)) / a2
-                    if 0 < t < best:
-                        best, part = t, e
+            among = 0  # the ellipsoids whose box holds the cell
+            for e in range(q.shape[0]):
+                if box[e, 0] <= r < box[e, 1] and box[e, 2] <= c < box[e, 3]:
+                    among |= 1 << e
+            best, part = first_hit_among(wx, wy, wz, q, cq, inv, np.inf, among)
             if part < 0:
                 continue
             total += weights[0, r, c]

@@ -101,6 +101,7 @@ def _views_bank(bust: Bust) -> tuple[np.ndarray, np.ndarray]:
 def _weights(label: np.ndarray) -> np.ndarray:
     """(2·SIZE²,) float32: per bust pixel +1 on background, −1 on body; per face pixel
     ±FACE_WEIGHT on hair / body (a face is rarely all hidden by hair)."""
+
     def share(mask: np.ndarray) -> np.ndarray:  # of each SIZE-grid cell's pixels
         return cv2.resize(mask.astype(np.float32), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
 
