@@ -149,24 +149,10 @@ def refine_with_radius(
     return out, radius
 
 
-def reconstruct(
-    offsets: np.ndarray,
-    curvatures: np.ndarray,
-    roots: np.ndarray,
-    bust: Bust,
-    params: RefineParams,
-    refine: bool = True,
-    phase_seed: np.ndarray | None = None,
-    threads: int = 1,
-    cells: np.ndarray | None = None,
-    shift: tuple[np.ndarray, np.ndarray] | None = None,
-    pool: Executor | None = None,
-) -> np.ndarray:
-    """Network output → final strands (n, p, 3) float32 metres; see `refine_with_radius`."""
-    return refine_with_radius(
-        offsets, curvatures, roots, bust, params, refine, phase_seed, threads, cells,
-        keep_radius=False, shift=shift, pool=pool,
-    )[0]  # fmt: skip
+def reconstruct(*args, **kwargs) -> np.ndarray:
+    """`refine_with_radius` without the radius: the final strands (n, p, 3) float32 metres
+    (the same arguments; the curl radius is not kept)."""
+    return refine_with_radius(*args, keep_radius=False, **kwargs)[0]
 
 
 def absolute(
