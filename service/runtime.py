@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import partial
 from typing import Any
 
@@ -36,13 +36,8 @@ log = logging.getLogger("hairnet.service")
 
 
 def refine_params(settings: Settings) -> RefineParams:
-    return RefineParams(
-        smooth_sigma=settings.smooth_sigma,
-        curl_threshold=settings.curl_threshold,
-        curl_period=settings.curl_period,
-        curl_max_radius=settings.curl_max_radius,
-        push_out_margin=settings.push_out_margin,
-    )
+    """§3.4 refinement's parameters: the settings of the same names."""
+    return RefineParams(**{f.name: getattr(settings, f.name) for f in fields(RefineParams)})
 
 
 @dataclass

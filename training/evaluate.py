@@ -185,16 +185,10 @@ class Table2:
     def add(self, key: str, value: float) -> None:
         self.s[key] = self.s.get(key, 0.0) + float(value)
 
-    def update(
-        self,
-        positions: torch.Tensor,
-        curvatures: torch.Tensor,
-        offsets: torch.Tensor,
-        target_curvatures: torch.Tensor,
-        visibility: torch.Tensor,
-    ) -> None:
-        """positions (b, 100, 3, 32, 32) offsets, curvatures (b, 100, 32, 32), targets alike,
-        visibility (b, 100, 32, 32) bool."""
+    def update(self, positions: torch.Tensor, curvatures: torch.Tensor, targets: tuple) -> None:
+        """positions (b, 100, 3, 32, 32) offsets, curvatures (b, 100, 32, 32); targets: the
+        true (offsets, curvatures, visibility (b, 100, 32, 32) bool) of the same samples."""
+        offsets, target_curvatures, visibility = targets
         mask = self.loss.mask  # (32, 32)
         d2 = (positions - offsets).square().sum(2)  # (b, 100, 32, 32), m²
         d = d2.sqrt()
@@ -278,13 +272,13 @@ def evaluate(
             answers["nearest neighbour"] = (torch.from_numpy(o), torch.from_numpy(c))
             answers["average hairstyle"] = average.strands(len(samples))
         for name, (p, c) in answers.items():
-            tables[name].update(p, c, *targets)
+            tables[name].update(p, c, targets)
             per_sample[name].append(sample_distance(p, b["offsets"], loss.mask))
             for cid in np.unique(classes):
                 sel = torch.from_numpy(classes == cid)
                 row = by_class.setdefault(int(cid), {m: Table2(loss) for m in methods})
-                row[name].update(p[sel], c[sel], *(t[sel] for t in targets))
-        truth.update(b["offsets"], b["curvatures"], *targets)
+                row[name].update(p[sel], c[sel], tuple(t[sel] for t in targets))
+        truth.update(b["offsets"], b["curvatures"], targets)
     rows = {name: t.result() for name, t in tables.items()}
     rows["ground truth"] = {"collision": truth.result()["collision"], "samples": n}
     hairstyles = test.seeds[np.arange(n) // test.n_views]  # (n,) the sample's hairstyle seed
