@@ -2,7 +2,8 @@
 
     python -m bench.fit [--model DIR] [--photos tests/data] [-n 20]
 
-For every photo (JPEG/PNG) in --photos: the service's preprocessing (its own
+For every photo (JPEG/PNG) in --photos, and scikit-image's astronaut portrait (the
+tests' other photo, tests/data/README.md): the service's preprocessing (its own
 orientation image and head-pose view), the network at 1K strands, the answer unfitted
 and fitted, and the reprojection of each in that view against the photo's own hair
 region (silhouette IoU, orientation error in degrees: `service.reconstruct.reprojection.
@@ -18,7 +19,7 @@ import statistics
 import time
 from pathlib import Path
 
-from bench._common import model_dir
+from bench._common import model_dir, photo_jpeg
 
 
 def main() -> None:
@@ -45,12 +46,18 @@ def main() -> None:
     settings = Settings(model_dir=folder)
     runtime = Runtime(settings, model, None, grids, None, pipeline_params(), {})
     fit.warm_up()
-    photos = sorted(x for x in Path(a.photos).iterdir() if x.suffix.lower() in (".jpg", ".png"))
-    print(f"model {folder}; {len(photos)} photos in {a.photos}")
+    photos = {
+        x.name: x.read_bytes()
+        for x in sorted(Path(a.photos).iterdir())
+        if x.suffix.lower() in (".jpg", ".png")
+    }
+    photos["skimage astronaut"] = photo_jpeg()
+    print(f"model {folder}; {len(photos) - 1} photos in {a.photos} and skimage's astronaut")
     print(f"{'photo':24} {'IoU off':>8} {'IoU on':>8} {'ori off':>8} {'ori on':>8}")
     first = None
-    for path in photos:
-        result = preprocess(path.read_bytes())
+    scores = []
+    for name, data in photos.items():
+        result = preprocess(data)
         image, view = np.ascontiguousarray(result.image, np.float32), result.view
         first = first or (image, view)
         grid = grids(1024)
@@ -62,12 +69,13 @@ def main() -> None:
         )
         r_off = reprojection.reprojection(off, image, view, model.bust)
         r_on = reprojection.reprojection(on, image, view, model.bust)
-        print(
-            f"{path.name:24} {r_off['iou']:>8.3f} {r_on['iou']:>8.3f} "
-            f"{r_off['orientation_deg']:>8.1f} {r_on['orientation_deg']:>8.1f}"
+        scores.append(
+            [r_off["iou"], r_on["iou"], r_off["orientation_deg"], r_on["orientation_deg"]]
         )
-    if first is None:
-        return
+        print(f"{name:24} " + " ".join(f"{x:>8.3f}" for x in scores[-1][:2])
+              + " " + " ".join(f"{x:>8.1f}" for x in scores[-1][2:]))  # fmt: skip
+    mean = np.mean(scores, axis=0)
+    print(f"{'mean':24} {mean[0]:>8.3f} {mean[1]:>8.3f} {mean[2]:>8.1f} {mean[3]:>8.1f}")
     image, view = first
     target = deliver.FitTarget(image, view)
     print(f"\nlatency, median of {a.n} (ms): reconstruct = fit + finish; fit off / on")
