@@ -8,7 +8,7 @@ import pytest
 
 from hairnet import orientation
 from hairnet.bust import Bust
-from hairnet.camera import View, camera_matrix
+from hairnet.camera import FOCAL_PX, View, camera_matrix
 from hairnet.render import body_depth
 from service.reconstruct import camera_kernels as ck
 from service.reconstruct.view import FACE, RANGES, estimate_view
@@ -26,12 +26,12 @@ def test_silhouette_is_the_exact_ray_cast_and_its_score_the_drawn_sum(size):
         view = View.from_array(rng.uniform(lo, hi))
         cam = camera_matrix(view)
         maps = np.full((2, size, size), 7.0, np.float32)  # every cell must be written
-        ck.silhouette(cam, ELL, FACE, 543.6, np.zeros((2, size, size), np.float32), maps)
+        ck.silhouette(cam, ELL, FACE, FOCAL_PX, np.zeros((2, size, size), np.float32), maps)
         exact = np.isfinite(body_depth(view, BUST, size))
         assert (maps[0].astype(bool) != exact).sum() <= size // 32  # a few grazing rays
         assert not (maps[1].astype(bool) & ~maps[0].astype(bool)).any()
         weights = rng.normal(size=(2, size, size)).astype(np.float32)
-        score = ck.silhouette(cam, ELL, FACE, 543.6, weights, NO_MAPS)
+        score = ck.silhouette(cam, ELL, FACE, FOCAL_PX, weights, NO_MAPS)
         assert score == pytest.approx(float((maps * weights).sum()), abs=1e-3)
 
 
