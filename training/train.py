@@ -14,9 +14,10 @@ fixes the network configuration; a config or command line that asks for another 
 The starting weights are validated first (step 0), so a chunk's best checkpoint is never
 worse than where it started.
 
-`--ema_decay D` (> 0) keeps an exponential moving average of the weights (D a step): it is
-what is validated, kept as the best and exported, while the raw weights train on; it
-smooths out the step-to-step noise that a restarted schedule adds.
+`--ema_decay D` (> 0) keeps an exponential moving average of the weights (D a step) while
+the raw weights train on; it smooths out the step-to-step noise that a restarted schedule
+adds. Both are validated; the better of the two is what ckpt-best keeps (its "kept" says
+which), so the average is exported only where it measures better.
 
 Any config key can be overridden as `--key value` (dashes or underscores; a bare `--flag`
 sets a bool to true); unknown keys are refused. The resolved config is saved in every
@@ -38,8 +39,9 @@ is covered by tests (a 2-rank gloo run on the smoke config was checked by hand).
 The run directory `out_dir` gets:
     log.jsonl        one JSON object per log line (train) and per validation (val)
     ckpt-latest.pt   every ckpt_interval steps and at the end (time budget, SIGTERM, max_steps)
-    ckpt-best.pt     the lowest validation position error so far (the averaged weights
-                     with ema_decay); ckpt-latest.pt holds the raw ones and the average
+    ckpt-best.pt     the lowest validation position error so far (with ema_decay: of the
+                     average and the raw weights); ckpt-latest.pt holds the raw ones and
+                     the average
 
 Speed (docs/SPEC.md §10, 2 threads, forward + backward + Adam, batch 32): paper size 4 img/s fp32,
 26–28 img/s with channels_last + bf16; half width at 128 px 16 img/s fp32, 64–80 img/s.
@@ -416,13 +418,15 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
     def validate() -> None:
         nonlocal best_val, last_val
         last_val = evaluate(weights(), criterion, val_data, cfg)
-        extra = {}
+        extra, candidates = {}, [(last_val["pos_err"], weights(), "average" if ema else "raw")]
         if ema is not None:  # the raw weights beside their average: what averaging buys
             extra["raw_pos_err"] = evaluate(raw_model, criterion, val_data, cfg)["pos_err"]
+            candidates.append((extra["raw_pos_err"], raw_model, "raw"))
         write_log({"kind": "val", "step": step, "time": time.time(), **last_val, **extra})
-        if last_val["pos_err"] < best_val:
-            best_val = last_val["pos_err"]
-            save_checkpoint(out_dir / "ckpt-best.pt", state(weights()))
+        err, kept, which = min(candidates, key=lambda c: c[0])
+        if err < best_val:
+            best_val = err
+            save_checkpoint(out_dir / "ckpt-best.pt", {**state(kept), "kept": which})
 
     # -------------------------------------------------------------- the loop
     bar = None

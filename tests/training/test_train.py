@@ -272,8 +272,9 @@ def test_beats_counts_hairstyles_below_the_baseline():
 
 
 def test_ema_is_validated_kept_and_resumed(shards, tmp_path):
-    """With ema_decay the average is what ckpt-best holds, it differs from the raw weights
-    it follows, and a resumed run ends with the same average as a straight one."""
+    """With ema_decay the average differs from the raw weights it follows, ckpt-best holds
+    the better of the two by validation, and a resumed run ends with the same average as a
+    straight one."""
     straight = train(*config(shards, tmp_path / "a", "--ema_decay", "0.5"))
     latest = torch.load(tmp_path / "a" / "ckpt-latest.pt", weights_only=False)
     best = torch.load(tmp_path / "a" / "ckpt-best.pt", weights_only=False)
@@ -282,8 +283,16 @@ def test_ema_is_validated_kept_and_resumed(shards, tmp_path):
     assert not torch.equal(raw[name], avg[f"module.{name}"])  # averaged, not the raw weights
     assert best["step"] in (3, 6)
     vals = [json.loads(x) for x in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
-    assert all(x["raw_pos_err"] > 0 for x in vals if x["kind"] == "val")
-    torch.testing.assert_close(best["model"][name], best["ema"][f"module.{name}"])
+    vals = [x for x in vals if x["kind"] == "val"]
+    assert all(x["raw_pos_err"] > 0 for x in vals)
+    assert best["best_val"] == min(min(x["pos_err"], x["raw_pos_err"]) for x in vals)
+    at_best = next(x for x in vals if x["step"] == best["step"])
+    if best["kept"] == "average":
+        assert at_best["pos_err"] <= at_best["raw_pos_err"]
+        torch.testing.assert_close(best["model"][name], best["ema"][f"module.{name}"])
+    else:
+        assert best["kept"] == "raw" and at_best["raw_pos_err"] < at_best["pos_err"]
+        assert not torch.equal(best["model"][name], best["ema"][f"module.{name}"])
     train(*config(shards, tmp_path / "b", "--ema_decay", "0.5", "--max_steps", "3"))
     cfg, resume, overrides = config(shards, tmp_path / "b", "--resume")
     assert train(cfg, resume, overrides)["step"] == straight["step"]
