@@ -77,10 +77,11 @@ train: setup-dev  # one chunk of training, from the shipped model's weights (doc
 	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
 	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
-# a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0
-LR ?= 8e-5
-# EMA=0.999: validate, keep and export the weights' moving average (0: the raw weights)
-EMA ?= 0
+# a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0; at 8e-5
+# chunk 5's error rose for 1,500 steps before it fell, at 5e-5 chunk 6's average never did
+LR ?= 5e-5
+# the weights' moving average beside the raw ones; the better by validation is kept (0: off)
+EMA ?= 0.999
 
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
