@@ -83,21 +83,22 @@ def rotation(view: View) -> np.ndarray:
     )
 
 
-def model_matrix(view: View) -> np.ndarray:
-    """(4, 4) float64 matrix M that takes world points into the camera's scene."""
-    m = np.eye(4)
-    m[:3, :3] = rotation(view)
-    m[:3, 3] = m[:3, 1] * -HEAD_DROP + [view.tx, view.ty, view.tz]  # R · (0, −drop, 0) + t
-    return m
-
-
 def camera_matrix(view: View) -> np.ndarray:
     """(3, 4) float64 [R | t]: world point p → camera point R · p + t, metres (the form
     compiled kernels take)."""
     cam = np.empty((3, 4))
     cam[:, :3] = rotation(view)
-    cam[:, 3] = cam[:, 1] * -HEAD_DROP + [view.tx, view.ty, view.tz - CAMERA_Z]
+    cam[:, 3] = cam[:, 1] * -HEAD_DROP + [view.tx, view.ty, view.tz - CAMERA_Z]  # R·drop + t
     return cam
+
+
+def model_matrix(view: View) -> np.ndarray:
+    """(4, 4) float64 matrix M that takes world points into the camera's scene (the
+    camera matrix before the camera's own offset of CAMERA_Z)."""
+    m = np.eye(4)
+    m[:3] = camera_matrix(view)
+    m[2, 3] += CAMERA_Z
+    return m
 
 
 def to_camera(points: np.ndarray, view: View) -> np.ndarray:

@@ -104,8 +104,8 @@ class TrainConfig:
     beta1: float = 0.9
     beta2: float = 0.999
     grad_clip: float = 1.0  # 0 = off
-    # > 0: the weights' exponential moving average (this decay a step) is what is
-    # validated, kept as the best and exported; the raw weights go on training
+    # > 0: the weights' exponential moving average (this decay a step) beside the raw
+    # weights; both are validated and the better is kept as the best and exported
     ema_decay: float = 0.0
     max_steps: int = 100_000
     # system
@@ -382,7 +382,7 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         (out_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
 
     def weights() -> torch.nn.Module:
-        """What is validated, kept as the best and exported."""
+        """The weights `pos_err` in the log measures: the average with ema_decay."""
         return ema.module if ema is not None else raw_model
 
     def state(model_weights: torch.nn.Module) -> dict:
@@ -418,7 +418,8 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
     def validate() -> None:
         nonlocal best_val, last_val
         last_val = evaluate(weights(), criterion, val_data, cfg)
-        extra, candidates = {}, [(last_val["pos_err"], weights(), "average" if ema else "raw")]
+        which = "average" if ema is not None else "raw"
+        extra, candidates = {}, [(last_val["pos_err"], weights(), which)]
         if ema is not None:  # the raw weights beside their average: what averaging buys
             extra["raw_pos_err"] = evaluate(raw_model, criterion, val_data, cfg)["pos_err"]
             candidates.append((extra["raw_pos_err"], raw_model, "raw"))
