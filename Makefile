@@ -68,13 +68,20 @@ data: setup-dev   # generator v2: the fixed test splits (clean, photo-made) and 
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --out data/test-v2
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --photo-fraction 1 \
 	    --out data/test-v2-photo
-	$(PY) -m training.synth --count 10000 --views 4 --seed 2 --out data/train-v2
+	$(PY) -m training.synth --count 10000 --views 4 --seed $(SEED) --out $(TRAIN_DATA)
+
+# the training set: 10,000 generator-v2 hairstyles of one seed. A chunk trains on fresh
+# hairstyles once the network fits the last set's much better than unseen ones
+# (docs/TRAINING.md); data/train-v2 is seed 2, the set of chunks 2–6.
+SEED ?= 3
+TRAIN_DATA ?= data/train-v2-s$(SEED)
 
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
 	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
+	    --data_dir $(TRAIN_DATA) \
 	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
 # a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0; at 8e-5
@@ -86,20 +93,20 @@ EMA ?= 0.999
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
 	$(PY) -m training.export --checkpoint runs/cpu-half/ckpt-best.pt --out models/hairnet-v1 \
-	    --calib-data data/train-v2 --version $(VERSION)
+	    --calib-data $(TRAIN_DATA) --version $(VERSION)
 
 evaluate: setup-dev
 	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2 \
-	    --train-data data/train-v2 --ablation previous=runs/previous --fit
+	    --train-data $(TRAIN_DATA) --ablation previous=runs/previous --fit
 	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2-photo \
-	    --train-data data/train-v2 --ablation previous=runs/previous --out runs/eval/photo
+	    --train-data $(TRAIN_DATA) --ablation previous=runs/previous --out runs/eval/photo
 	if [ -d data/test-v1 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
-	    --data data/test-v1 --train-data data/train-v2 --ablation previous=runs/previous \
+	    --data data/test-v1 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
 	    --out runs/eval/v1; fi  # generator v1's split, made from a worktree at e391328
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
-	    --train-data data/train-v2 --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
+	    --train-data $(TRAIN_DATA) --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
 	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
 	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1")
 PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \

@@ -24,6 +24,12 @@ def make_strands(n: int, p: int, seed: int = 0) -> np.ndarray:
     return (roots[:, None, :] + droop + wiggle).astype(np.float32)
 
 
+def assert_refused(loads, data: bytes, message: str) -> None:
+    """`loads(data)` raises a ValueError whose text matches the regex `message`."""
+    with pytest.raises(ValueError, match=message):
+        loads(data)
+
+
 def make_ragged(seed: int = 1) -> list[np.ndarray]:
     """Strands of varying length, including a 1-point bald root and a 2-point strand.
 

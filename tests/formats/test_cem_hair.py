@@ -9,7 +9,7 @@ import pytest
 
 from hairnet.formats import cem_hair
 
-from .conftest import assert_same_strands, make_strands
+from .conftest import assert_refused, assert_same_strands, make_strands
 
 
 def header(data: bytes) -> dict:
@@ -134,17 +134,14 @@ def corrupt_cases() -> dict[str, tuple[bytes, str]]:
 
 @pytest.mark.parametrize("case", sorted(corrupt_cases()))
 def test_corrupt_data_is_refused(case):
-    data, message = corrupt_cases()[case]
-    with pytest.raises(ValueError, match=message):
-        cem_hair.loads(data)
+    assert_refused(cem_hair.loads, *corrupt_cases()[case])
 
 
 def test_default_segments_must_match_point_count():
     data = handmade(
         [[(0, 0, 0), (1, 1, 1)], [(2, 2, 2), (3, 3, 3)]], flags=0b10, default_segments=0
     )
-    with pytest.raises(ValueError, match="default segments"):
-        cem_hair.loads(data)
+    assert_refused(cem_hair.loads, data, "default segments")
 
 
 def test_read_write(tmp_path, ragged):

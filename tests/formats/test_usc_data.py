@@ -9,7 +9,7 @@ import pytest
 
 from hairnet.formats import usc_data
 
-from .conftest import assert_same_strands, make_strands
+from .conftest import assert_refused, assert_same_strands, make_strands
 
 
 def handmade(strands: list[list[tuple[float, float, float]]]) -> bytes:
@@ -95,9 +95,7 @@ def corrupt_cases() -> dict[str, tuple[bytes, str]]:
 
 @pytest.mark.parametrize("case", sorted(corrupt_cases()))
 def test_corrupt_data_is_refused(case):
-    data, message = corrupt_cases()[case]
-    with pytest.raises(ValueError, match=message):
-        usc_data.loads(data)
+    assert_refused(usc_data.loads, *corrupt_cases()[case])
 
 
 def test_real_sized_files_round_trip():
