@@ -3,6 +3,7 @@
 python -m training.synth --count 10000 --views 4 --seed 0 --out data/train
 python -m training.synth --count 200 --views 4 --seed 20181008 --out data/test
 python -m training.synth montage --out docs/synth
+python -m training.synth stats data/test-v2
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ random views into SPEC §5 orientation images, and write sharded .npz files with
 
 Deterministic per --seed; re-running the same command resumes an interrupted dataset.
 The fixed test split is --seed {TEST_SEED} (training sets must use another seed).
-'montage' writes PNG montages of renders per class and 3D previews instead."""
+'montage' writes PNG montages of renders per class and 3D previews instead; 'stats'
+prints a shard folder's strand lengths and drapes per class."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
         from .montage import main as montage_main
 
         return montage_main(argv[1:])
+    if argv[:1] == ["stats"]:
+        from .stats import main as stats_main
+
+        return stats_main(argv[1:])
     p = argparse.ArgumentParser(
         prog="python -m training.synth",
         description=DESCRIPTION,
