@@ -64,17 +64,20 @@ pytest:
 openapi: setup
 	$(PY) -m service.openapi > openapi.yaml
 
-data: setup-dev   # generator v2: the fixed test splits (clean, photo-made) and the training set
-	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --out data/test-v2
-	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --photo-fraction 1 \
-	    --out data/test-v2-photo
-	$(PY) -m training.synth --count 10000 --views 4 --seed $(SEED) --out $(TRAIN_DATA)
+data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3) and the training set
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 2 --out data/test-v2
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 2 \
+	    --photo-fraction 1 --out data/test-v2-photo
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 3 --out data/test-v3
+	$(PY) -m training.synth --count 10000 --views 4 --seed $(SEED) --generator $(GENERATOR) \
+	    --out $(TRAIN_DATA)
 
-# the training set: 10,000 generator-v2 hairstyles of one seed. A chunk trains on fresh
-# hairstyles once the network fits the last set's much better than unseen ones
-# (docs/TRAINING.md); data/train-v2 is seed 2, the set of chunks 2–6.
+# the training set: 10,000 hairstyles of one seed and generator version. A chunk trains on
+# fresh hairstyles once the network fits the last set's much better than unseen ones
+# (docs/TRAINING.md); data/train-v2 is seed 2 of generator 2, the set of chunks 2–6.
 SEED ?= 3
-TRAIN_DATA ?= data/train-v2-s$(SEED)
+GENERATOR ?= 2
+TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
@@ -103,15 +106,20 @@ evaluate: setup-dev
 	if [ -d data/test-v1 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
 	    --data data/test-v1 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
 	    --out runs/eval/v1; fi  # generator v1's split, made from a worktree at e391328
+	if [ -d data/test-v3 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
+	    --data data/test-v3 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
+	    --out runs/eval/v3; fi
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
 	    --train-data $(TRAIN_DATA) --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
 	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
-	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1")
+	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1") \
+	    $(if $(wildcard runs/eval/v3),--extra-eval "$(V3_HEADING)=runs/eval/v3")
 PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \
     views, directions from the service's estimator on shaded renders)
 V1_HEADING := Generator v1's test split (data/test-v1, for continuity)
+V3_HEADING := Generator v3's test split (data/test-v3: more long hair in front of the body)
 
 bench: setup-dev
 	$(PY) -m bench.synth

@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from .dataset import TEST_SEED, Recipe, write_dataset
+from .styles import DRAPES_BY_GENERATOR, GENERATOR
 
 DESCRIPTION = f"""\
 Generate procedural hairstyles (12 classes: XS..XXL × straight/curly), render each from
@@ -49,13 +50,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--photo-fraction", type=float, default=0.0,
                    help="share of views whose directions are estimated the photo way from a "
                    "shaded grey render, by the service's own estimator (0)")  # fmt: skip
+    p.add_argument("--generator", type=int, default=GENERATOR,
+                   choices=sorted(DRAPES_BY_GENERATOR),
+                   help=f"generator version ({GENERATOR}); 2 remakes v2 sets")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     if a.count < 1 or a.views < 1 or a.shard_size < 1 or a.dense < 1:
         p.error("--count, --views, --shard-size and --dense must be positive")
     if not 0.0 <= a.photo_fraction <= 1.0:
         p.error("--photo-fraction must be within [0, 1]")
-    recipe = Recipe(a.count, a.views, a.seed, a.shard_size, a.dense, a.photo_fraction)
+    recipe = Recipe(a.count, a.views, a.seed, a.shard_size, a.dense, a.photo_fraction, a.generator)
     write_dataset(a.out, recipe, a.workers, progress=not a.quiet)
     return 0
 

@@ -27,9 +27,10 @@ from hairnet.strands import curvature
 from .augment import blend_pair, mirror
 from .grow import DENSE, Hairstyle, generate
 from .render import render
-from .styles import CLASSES, random_style
+from .styles import CLASSES, GENERATOR, random_style
 
-GENERATOR_VERSION = "2"  # 2: drapes, tucks, short cuts, a real class mix (styles.py)
+# generator versions (styles.py): 2 drapes, tucks, short cuts, a real class mix; 3 more long
+# hair in front of the body (`DRAPES_BY_GENERATOR`)
 MIRROR_FRACTION = 0.5  # share of hairstyles that are mirrored copies (paper §3.2)
 BLEND_FRACTION = 0.15  # share that blend two styles of one class (paper §3.2)
 TEST_SEED = 20181008  # the fixed test split: `--seed 20181008`; training never uses it
@@ -45,6 +46,7 @@ class Recipe:
     shard_size: int = 16
     dense: int = DENSE
     photo_fraction: float = 0.0  # share of views made the photo way (training.synth.photo)
+    generator: int = GENERATOR  # the generator version (styles.DRAPES_BY_GENERATOR)
 
     @property
     def shards(self) -> int:
@@ -52,14 +54,14 @@ class Recipe:
 
 
 def make_hairstyle(
-    seed: int, index: int, dense: int = DENSE
+    seed: int, index: int, dense: int = DENSE, generator: int = GENERATOR
 ) -> tuple[Hairstyle, np.random.Generator]:
     """Hairstyle `index` of the dataset with `seed`, and the generator for its views."""
     rng = np.random.default_rng([seed, index])
     bust = Bust()
-    style = random_style(rng)
+    style = random_style(rng, generator=generator)
     if rng.uniform() < BLEND_FRACTION:
-        other = random_style(rng, style.class_id)
+        other = random_style(rng, style.class_id, generator)
         hair = blend_pair(style, other, float(rng.uniform(0.3, 0.7)), rng, bust)
         hair.style = style  # the class and length come from the first
     else:
@@ -70,10 +72,15 @@ def make_hairstyle(
 
 
 def make_sample(
-    seed: int, index: int, views: int, dense: int = DENSE, photo_fraction: float = 0.0
+    seed: int,
+    index: int,
+    views: int,
+    dense: int = DENSE,
+    photo_fraction: float = 0.0,
+    generator: int = GENERATOR,
 ) -> dict[str, np.ndarray]:
     """Hairstyle `index` of the dataset with `seed`, rendered: the arrays of one shard row."""
-    hair, rng = make_hairstyle(seed, index, dense)
+    hair, rng = make_hairstyle(seed, index, dense, generator)
     photo_rng = np.random.default_rng([seed, index, 1])  # views stay those of photo_fraction 0
     return render_sample(hair, rng, views, seed=index, photo_fraction=photo_fraction,
                          photo_rng=photo_rng)  # fmt: skip
@@ -134,7 +141,9 @@ def _make_shard(recipe: Recipe, shard: int, out: Path) -> tuple[int, int]:
     start = shard * recipe.shard_size
     stop = min(start + recipe.shard_size, recipe.count)
     rows = [
-        make_sample(recipe.seed, i, recipe.views, recipe.dense, recipe.photo_fraction)
+        make_sample(
+            recipe.seed, i, recipe.views, recipe.dense, recipe.photo_fraction, recipe.generator
+        )  # fmt: skip
         for i in range(start, stop)
     ]
     write_shard(rows, out, shard)
@@ -163,7 +172,7 @@ def write_dataset(
     out.mkdir(parents=True, exist_ok=True)
     meta = {
         "recipe": recipe.__dict__,
-        "generator_version": GENERATOR_VERSION,
+        "generator_version": str(recipe.generator),
         "classes": list(CLASSES),
         "scalp_hash": scalp_hash(),
         "format": "docs/ARCHITECTURE.md#dataset-shards",
@@ -171,7 +180,9 @@ def write_dataset(
     meta_path = out / "meta.json"
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        old["recipe"] = {**Recipe(count=0).__dict__, **old["recipe"]}  # fields added since
+        # fields added since: a folder from before `generator` was recorded is version 2
+        old["recipe"].setdefault("generator", int(old.get("generator_version", 2)))
+        old["recipe"] = {**Recipe(count=0).__dict__, **old["recipe"]}
         if old["recipe"] != meta["recipe"] or old["scalp_hash"] != meta["scalp_hash"]:
             raise SystemExit(f"{out} holds a different dataset ({old['recipe']}); use a new --out")
     else:

@@ -37,6 +37,32 @@ DRAPE_BEHIND, DRAPE_FRONT, DRAPE_SPLIT, DRAPE_SHOULDER = range(4)
 DRAPES = ("behind", "front", "split", "over one shoulder")
 
 
+@dataclass(frozen=True)
+class Drapes:
+    """How often long hair falls each way (`DRAPES` order) for a centre parting, a side
+    parting and hair combed back; and the range of root z (metres) in front of which the
+    side strands of a forward drape fall forward."""
+
+    centre: tuple[float, float, float, float]
+    side: tuple[float, float, float, float]
+    combed_back: tuple[float, float, float, float]
+    split_z: tuple[float, float]
+
+
+# Per generator version. v3: v2 left tips in front of the body below the chin about a
+# third as common as in a real collection (docs/TRAINING.md), so long hair falls behind
+# less often, and a forward drape takes more of the side hair. The tables are all a
+# version changes, so an older version's datasets are made again exactly (a test holds
+# v2's test split to its styles).
+DRAPES_BY_GENERATOR = {
+    2: Drapes((0.40, 0.35, 0.20, 0.05), (0.30, 0.25, 0.30, 0.15), (0.65, 0.20, 0.10, 0.05),
+              (-0.07, 0.02)),
+    3: Drapes((0.25, 0.45, 0.20, 0.10), (0.20, 0.30, 0.35, 0.15), (0.50, 0.30, 0.10, 0.10),
+              (-0.10, 0.02)),
+}  # fmt: skip
+GENERATOR = 3  # the latest; `training.synth --generator` picks another
+
+
 def class_index(length: str, curly: bool) -> int:
     """Index into CLASSES."""
     return 2 * LENGTHS.index(length) + int(curly)
@@ -116,8 +142,12 @@ def random_class(rng: np.random.Generator) -> int:
     return int(rng.choice(len(CLASSES), p=CLASS_WEIGHTS / CLASS_WEIGHTS.sum()))
 
 
-def random_style(rng: np.random.Generator, class_id: int | None = None) -> Style:
-    """Draw the parameters of a hairstyle of the given (or a random) class."""
+def random_style(
+    rng: np.random.Generator, class_id: int | None = None, generator: int = GENERATOR
+) -> Style:
+    """Draw the parameters of a hairstyle of the given (or a random) class, as generator
+    version `generator` draws them."""
+    drapes = DRAPES_BY_GENERATOR[generator]
     if class_id is None:
         class_id = random_class(rng)
     length_name = LENGTHS[class_id // 2]
@@ -146,12 +176,7 @@ def random_style(rng: np.random.Generator, class_id: int | None = None) -> Style
     # Long hair: the parting decides where it falls. A side parting sends the heavy side
     # (away from the parting) forward more often, or the whole of it over one shoulder.
     heavy = -int(np.sign(part_x)) if part_x != 0 else int(rng.choice([-1, 1]))
-    if part_kind == 0:
-        drape_p = [0.40, 0.35, 0.20, 0.05]
-    elif part_kind == 1:
-        drape_p = [0.30, 0.25, 0.30, 0.15]
-    else:
-        drape_p = [0.65, 0.20, 0.10, 0.05]
+    drape_p = (drapes.centre, drapes.side, drapes.combed_back)[part_kind]
     drape = int(rng.choice(4, p=drape_p)) if max_length >= 0.22 else DRAPE_BEHIND
     drape_side = heavy if rng.uniform() < 0.8 else -heavy
     if drape == DRAPE_SHOULDER:
@@ -195,7 +220,7 @@ def random_style(rng: np.random.Generator, class_id: int | None = None) -> Style
         bang_length=float(bang_length),
         drape=drape,
         drape_side=int(drape_side),
-        drape_split=float(u(-0.07, 0.02)),
+        drape_split=float(u(*drapes.split_z)),
         tuck=bool(u() < (0.25 if max_length >= 0.12 else 0.0)),
         taper=float(taper),
         fringe_side=fringe_side,

@@ -24,9 +24,9 @@ from hairnet.scalp import cell_centres, roots_at
 from hairnet.strands import resample
 
 from .augment import mirror
-from .dataset import GENERATOR_VERSION, render_sample, scalp_hash, write_shard
+from .dataset import render_sample, scalp_hash, write_shard
 from .grow import Hairstyle, finish
-from .styles import CLASSES, LENGTH_RANGES, LENGTHS, class_index
+from .styles import CLASSES, GENERATOR, LENGTH_RANGES, LENGTHS, class_index
 
 CURLY_RATIO = 1.15  # arc length / chord length (root to tip) above which a model is curly
 
@@ -113,7 +113,7 @@ def convert_folder(
             "shard_size": shard_size,
             "mirrored": mirrored,
         },
-        "generator_version": GENERATOR_VERSION,
+        "generator_version": str(GENERATOR),  # its renderer: the strands are real
         "classes": list(CLASSES),
         "scalp_hash": scalp_hash(),
         "format": "docs/ARCHITECTURE.md#dataset-shards",
