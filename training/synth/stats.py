@@ -16,6 +16,7 @@ import numpy as np
 
 from hairnet.bust import Bust
 from hairnet.scalp import grid_scalp
+from hairnet.strands import lengths
 
 from .styles import CLASSES
 
@@ -54,7 +55,7 @@ def hairstyle_stats(offsets: np.ndarray, roots: np.ndarray, bust: Bust) -> Class
     return ClassStats(
         hairstyles=1,
         strands=len(points),
-        length_m=float(np.linalg.norm(np.diff(points, axis=1), axis=-1).sum()),
+        length_m=float(lengths(points).sum()),
         front=int(((tips[:, 1] < chin_y) & (tips[:, 2] > body_z)).sum()),
     )
 
