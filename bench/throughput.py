@@ -128,8 +128,8 @@ def load(
 
     The clients share the machine's cores with the service, so each sends one request
     encoded in advance over a keep-alive http.client connection and reads the answer
-    without parsing it: measured 1.35 ms of client CPU a request at 1K strands, where an
-    httpx client took 5.3 ms.
+    without parsing it, for a fraction of the client CPU a request that an httpx client
+    took (docs/BENCHMARKS.md, "Figures moved out of the code").
     """
     host, port = url.removeprefix("http://").split(":")
     fields = {"strands": str(strands), "format": fmt}

@@ -110,7 +110,7 @@ def to_camera(points: np.ndarray, view: View) -> np.ndarray:
     cam = camera_matrix(view)
     pts = np.asarray(points)
     flat = pts.reshape(-1, 3).astype(np.float64, copy=False)
-    p = flat @ cam[:, :3].T  # a 2D product runs as one BLAS call (~10× a batched one)
+    p = flat @ cam[:, :3].T  # a 2D product runs as one BLAS call, much faster than a batched one
     p += cam[:, 3]
     return p.reshape(pts.shape)
 

@@ -57,7 +57,7 @@ def push_inside(x, y, z, col, margin, iterations):
     Radial projection in each ellipsoid's normalised space onto its surface grown by
     `margin`, as `Bust.push_out`; passes repeat until none moves (at most `iterations`).
     Kept out of line: callers run it for a few points in a hundred, and their loops stay
-    tight without it (a loop ran 2× slower with this body inlined).
+    tight without it (a loop ran much slower with this body inlined).
     col : (K, 10) from `colliders`
     """
     for _ in range(iterations):

@@ -13,7 +13,7 @@ from .model_folder import POINTS
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
-    """|v| along the last axis (einsum: about 3× np.linalg.norm for (n, p, 3))."""
+    """|v| along the last axis (einsum: a few times faster than np.linalg.norm for (n, p, 3))."""
     return np.sqrt(np.einsum("...i,...i->...", v, v))
 
 

@@ -16,7 +16,7 @@ from fastapi.staticfiles import StaticFiles
 
 from hairnet.model_folder import ModelLoadError
 
-from . import edge, errors
+from . import edge, error_answers
 from .metrics import Metrics
 from .middleware.stack import ServiceMiddleware, edge_admission
 from .routers import health, interpolate, metrics, reconstruct
@@ -76,7 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = Metrics()
     app.state.runtime = None
-    errors.install(app)
+    error_answers.install(app)
     app.add_middleware(ServiceMiddleware, fastapi_app=app)
     if settings.cors_origins:
         app.add_middleware(

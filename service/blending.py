@@ -7,7 +7,7 @@ from itertools import product
 
 import numpy as np
 
-from .errors import invalid
+from .error_answers import invalid
 from .flow.deliver import FitTarget
 from .schemas import InterpolateRequest
 from .settings import Settings

@@ -10,7 +10,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from .admission import Admission, Ticket
-from .errors import ServiceError
+from .error_answers import ServiceError
 from .runtime import Runtime
 from .settings import Settings
 

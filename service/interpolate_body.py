@@ -12,7 +12,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import TypeAdapter, ValidationError
 
 from .admission import Ticket
-from .errors import ServiceError, invalid
+from .error_answers import ServiceError, invalid
 from .flow.offload import in_thread
 from .schemas import FORMAT_NAMES, FormatName, InterpolateRequest
 from .settings import Settings

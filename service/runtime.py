@@ -81,7 +81,8 @@ class Runtime:
         intake.set_max_decodes(settings.max_decodes)
 
         # OpenBLAS's idle threads spin after each matrix product and take the cores from
-        # onnxruntime: one BLAS thread made a 1K-strand batch 31 → 22 ms, 30K 284 → 246 ms
+        # onnxruntime: one BLAS thread makes every batch faster, small ones most
+        # (docs/BENCHMARKS.md, "Figures moved out of the code")
         threadpool_limits(settings.blas_threads, user_api="blas")
         pools = Pools.start(settings)
         try:

@@ -22,7 +22,7 @@ from .access_settings import AccessSettings
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_DIR = ROOT / "models" / "hairnet-v1"
-MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers (~0.3 GB at 30K strands)
+MAX_DEFAULT_WORKERS = 16  # each batch in flight holds its own buffers, large at 30K strands
 
 
 class Settings(AccessSettings):

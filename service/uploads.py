@@ -17,7 +17,7 @@ from starlette.datastructures import UploadFile
 
 from hairnet.camera import View
 
-from .errors import ServiceError, invalid
+from .error_answers import ServiceError, invalid
 from .settings import Settings
 
 RECONSTRUCT_FIELDS = frozenset(

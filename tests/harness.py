@@ -1,12 +1,25 @@
-"""The one server harness of the tests and the benchmarks: the service as a process on a
-free port of 127.0.0.1, ready when /readyz answers 200; its log, its metrics, its stop.
+"""The one server harness of the tests and the benchmarks, with two entry points; each
+serves the app on a free port of 127.0.0.1 (`url`, `connect()` for raw sockets) and is a
+context manager that stops it.
+
+`Server`: the service as a process (`python -m service`, or the `module` given, e.g. the
+load suite's fault-injecting tests.load.serve), ready when /readyz answers 200; its log,
+its metrics, its exit code, its pid (the benchmarks read its CPU time and memory). For
+what only a process shows: startup and exit, signals and drain, the real settings from
+the environment. An env value of None removes that variable.
 
     with Server({"HAIRNET_MODEL_DIR": "..."}).start() as srv:
         srv.wait_ready()
         httpx.get(srv.url + "/v1/model")
 
-The command is `python -m service` unless `module` names another (the load suite's
-fault-injecting tests.load.serve). An env value of None removes that variable.
+`InProcessServer`: a real uvicorn with the edge settings of `python -m service`
+(service/edge.py) serving `create_app(settings)` in a thread of the test process, ready
+when uvicorn has started. For what TestClient does not reach (the protocol guard below
+ASGI: header limits, slow heads, admission at the head) while the test still reaches the
+app's state (`srv.app.state.runtime.admission`, its metrics) and can monkeypatch it.
+
+    with InProcessServer(settings) as srv:
+        srv.connect().sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
 """
 
 from __future__ import annotations
@@ -17,6 +30,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -65,6 +79,10 @@ class Server:
     @property
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
+
+    def connect(self, timeout: float = 10.0) -> socket.socket:
+        """A raw TCP connection to the server."""
+        return socket.create_connection(("127.0.0.1", self.port), timeout=timeout)
 
     @property
     def pid(self) -> int:
@@ -144,3 +162,52 @@ class Server:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+class InProcessServer:
+    """uvicorn serving `create_app(settings)` in a daemon thread of this process, with the
+    edge options of `python -m service`; `app` is the app it serves."""
+
+    def __init__(self, settings, start_timeout: float = 120.0):
+        import uvicorn
+
+        from service import edge
+        from service.app import create_app
+        from service.middleware.stack import edge_admission
+
+        self.settings = settings
+        self.start_timeout = start_timeout
+        self.port = free_port()
+        self.app = create_app(settings)
+        config = uvicorn.Config(
+            self.app,
+            host="127.0.0.1",
+            port=self.port,
+            log_level="warning",
+            access_log=False,
+            **edge.uvicorn_options(settings, edge_admission(self.app)),
+        )
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def connect(self, timeout: float = 10.0) -> socket.socket:
+        """A raw TCP connection to the server."""
+        return socket.create_connection(("127.0.0.1", self.port), timeout=timeout)
+
+    def __enter__(self) -> InProcessServer:
+        self.thread.start()
+
+        def started() -> bool:
+            assert self.thread.is_alive(), "uvicorn exited before it started"
+            return self.server.started
+
+        wait_until(started, self.start_timeout, "uvicorn started")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.should_exit = True
+        self.thread.join(30)

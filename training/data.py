@@ -169,7 +169,7 @@ def mirror(
 
     The SPEC camera sits on the x = 0 plane and the bust and the scalp grid are symmetric
     in x, so a mirrored sample is as valid as the original. Runs in the loader workers
-    (a batch-level torch version cost 0.2–0.3 s per batch of 32 in the training process).
+    (a batch-level torch version cost the training process time on every batch).
 
     image : (3, 256, 256) uint8; offsets : (100, 3, 32, 32); curvatures and visibility :
     (100, 32, 32)

@@ -14,8 +14,9 @@ writes
                          dataset images) when --calib-data is given, else fp16 weights
 
 The fp32 graphs must match PyTorch within 1e-4 (max abs, metres); export fails otherwise.
-Static QDQ int8 ran 2.4–3× faster than fp32 in onnxruntime on 2 CPU threads (docs/SPEC.md §10);
-dynamic int8 (ConvInteger) was 4–7× slower, fp16 runs at fp32 speed at half the size.
+Static QDQ int8 ran a few times faster than fp32 in onnxruntime on 2 CPU threads
+(docs/SPEC.md §10); dynamic int8 (ConvInteger) was several times slower, fp16 runs at fp32
+speed at half the size.
 By default the last 1×1 conv of each strand-decoder branch stays fp32, so positions are
 not rounded to an 8-bit grid of a ±0.5 m range (≈ 4 mm steps).
 """
@@ -61,7 +62,7 @@ PARITY_TOL = 1e-4
 # ------------------------------------------------------------------------------ ONNX graphs
 def export_graphs(model: HairNet, out: Path, dynamo: bool = True) -> None:
     """Write the three fp32 graphs. dynamo=False uses the older TorchScript exporter
-    (same graphs, parity equal, ~20× faster to export: what the tests use)."""
+    (same graphs, parity equal, many times faster to export: what the tests use)."""
     import logging
     import warnings
 

@@ -85,8 +85,8 @@ class _Penetration(torch.autograd.Function):
     s_k = 1 / r_k². Points are shifted to the bust's middle first so that the expanded
     squares stay small in fp32 (error < 1e-6 against `penetration_reference`).
     Written out, the term is ~44 elementwise passes forward and more backward; forward +
-    backward for a batch of 32 took 1.9–2.6 s that way and 0.45–0.55 s this way (2 threads,
-    on a machine shared with other jobs, so read the ratio, not the times)."""
+    backward for a batch of 32 runs several times faster this way (docs/BENCHMARKS.md,
+    "Figures moved out of the code")."""
 
     @staticmethod
     def forward(ctx, points: torch.Tensor, ellipsoids: torch.Tensor) -> torch.Tensor:
@@ -132,8 +132,8 @@ class HairLoss(nn.Module):
     """The full loss against the project's bust and 32×32 scalp (both fixed buffers).
 
     Everything runs in the network's channel-first layout, (B, 100, 3, H, W) for points:
-    on permuted (B, H, W, 100, 3) views the strided reductions made the loss 3× slower,
-    several times the smoke model's whole step.
+    on permuted (B, H, W, 100, 3) views the strided reductions made the loss several times
+    slower, by more than the smoke model's whole step.
     """
 
     def __init__(

@@ -43,8 +43,8 @@ The run directory `out_dir` gets:
                      average and the raw weights); ckpt-latest.pt holds the raw ones and
                      the average
 
-Speed (docs/SPEC.md §10, 2 threads, forward + backward + Adam, batch 32): paper size 4 img/s fp32,
-26–28 img/s with channels_last + bf16; half width at 128 px 16 img/s fp32, 64–80 img/s.
+Speed: docs/SPEC.md §10 (2 threads, forward + backward + Adam, batch 32); channels_last +
+bf16 trains several times faster than fp32, at paper size as at half width on 128 px.
 """
 
 from __future__ import annotations

@@ -54,7 +54,7 @@ def split(points: np.ndarray, counts: np.ndarray) -> list[np.ndarray]:
     counts : (n,) int
     returns : n arrays (counts[i], 3) float32
     """
-    ends = np.cumsum(counts).tolist()  # plain ints: slicing is 5x faster than np.split
+    ends = np.cumsum(counts).tolist()  # plain ints: slicing is several times faster than np.split
     return [points[a:b] for a, b in zip([0, *ends][:-1], ends, strict=True)]
 
 

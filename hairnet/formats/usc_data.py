@@ -45,7 +45,7 @@ def dumps(strands: Strands) -> bytes:
     if n and (counts == counts[0]).all():  # uniform length: one row of words per strand
         p = int(counts[0])
         words = np.empty(1 + n * (1 + 3 * p), _F32)  # one buffer: each copy of 36 MB costs
-        words.view(_I32)[0] = n  # ~25 ms of fresh-page faults here
+        words.view(_I32)[0] = n  # its fresh-page faults again
         rows = words[1:].reshape(n, 1 + 3 * p)
         rows.view(_I32)[:, 0] = p
         rows[:, 1:] = points.reshape(n, 3 * p)

@@ -12,7 +12,7 @@ from ..runtime import Runtime
 
 
 def dumps_json(content: object) -> bytes:
-    """Compact JSON by orjson (about 10× faster than `json` on 3 M coordinates), numpy
+    """Compact JSON by orjson (many times faster than `json` on 3 M coordinates), numpy
     arrays written natively."""
     return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
 
@@ -27,8 +27,9 @@ def dumps_json_pieces(content: object) -> list[bytes]:
 
     Large numpy arrays (the strands) are written a slice at a time: orjson holds the GIL
     while it runs, so one 30K-strand array in one call would stop the event loop thread
-    for 0.3 s even from a worker thread; slices of 64K values let it run every few ms. The
-    pieces are sent as they are, never joined into one buffer.
+    for a noticeable time even from a worker thread; slices of 64K values hold the GIL
+    briefly each and let the loop run between them. The pieces are sent as they are,
+    never joined into one buffer.
     """
     arrays: list[np.ndarray] = []
 
@@ -85,9 +86,9 @@ def _coalesce(pieces: list[bytes]) -> list[bytes]:
 
 def strands_json(strands: np.ndarray) -> np.ndarray:
     """(n, p, 3) float32 → what `dumps_json` writes as nested lists, 0.1 mm: the rounded
-    float32 array itself (orjson writes numpy arrays natively, about 5× faster than
-    building lists with `hairnet.formats.arrays.to_json`: 0.3 s instead of 1.5 s for 30K
-    strands on 2 busy cores)."""
+    float32 array itself (orjson writes numpy arrays natively, several times faster than
+    building lists with `hairnet.formats.arrays.to_json` for 30K strands on 2 busy cores;
+    docs/BENCHMARKS.md, "Figures moved out of the code")."""
     from hairnet.formats.arrays import JSON_DECIMALS
 
     return np.round(np.asarray(strands, np.float32), JSON_DECIMALS) + np.float32(0.0)

@@ -15,7 +15,7 @@ from hairnet.camera import IMAGE_SIZE, View
 
 from ..answers.debug_images import orientation_pngs
 from ..cores import cpu_cores
-from ..errors import invalid
+from ..error_answers import invalid
 from ..reconstruct.density import StrandGrid
 from ..runtime import Runtime
 from ..settings import Settings

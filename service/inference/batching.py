@@ -5,11 +5,11 @@ Consumers (one per model worker thread) take jobs first-in first-out, up to `max
 jobs or until `max_wait` has passed since the first of them was enqueued, and run the
 batch in a worker thread, off the event loop. A consumer waits for more jobs only while
 every other consumer is busy: with one idle, the next job would start at once anyway, so
-a lone request is not held back by `max_wait` (one client, 2 workers: mean queue wait
-0.19 ms, where it was the full 5 ms). Every result goes to the future of the job
-that sent it; an exception fails every future of that batch (and nothing else). Jobs past
-their deadline, or whose caller has gone (cancelled future), are dropped before they cost
-model time.
+a lone request is not held back by `max_wait` (one client, 2 workers: the mean queue
+wait fell from the full `max_wait` to a small fraction of it; docs/BENCHMARKS.md, "Figures
+moved out of the code"). Every result goes to the future of the job that sent it; an
+exception fails every future of that batch (and nothing else). Jobs past their deadline,
+or whose caller has gone (cancelled future), are dropped before they cost model time.
 
 The queue is bounded: `submit` raises `QueueFull` at once when it holds `queue_size` jobs,
 which the HTTP layer turns into 503 + Retry-After. `close` refuses new jobs and lets the

@@ -1,5 +1,5 @@
 """How a job ends without its result: the batching queue's refusals and failures, and the
-request deadline every stage checks (`service.errors` turns each into its answer)."""
+request deadline every stage checks (`service.error_answers` turns each into its answer)."""
 
 from __future__ import annotations
 

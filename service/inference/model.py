@@ -12,12 +12,13 @@ time of the chained sessions on 2 cores).
 
 By default each graph run gets one thread and the service runs one model worker per core:
 on a busy server that does more work per core than onnxruntime's own threads, which wait
-on each other inside every small run (measured on 2 cores at 16 clients: 44.8 req/s for
-2 workers × 1 thread, 39.2 for 1 × 2). Large strand-decoder calls are where threads pay
-off (30K strands: 190 ms on one thread, 137 on two; two half-height slices run side by
-side took 166), and so does a batch that runs alone, with the other cores idle. Both go to
-a second set of sessions with `wide_threads` each: `HairNetModel.alone` tells a batch
-whether another one is running, and `runs_wide` is the one place that picks the set.
+on each other inside every small run (on 2 cores at 16 clients, 2 workers × 1 thread
+served more requests a second than 1 × 2). Large strand-decoder calls are where threads
+pay off (at 30K strands two threads beat one, and beat two half-height slices run side by
+side; docs/BENCHMARKS.md, "Figures moved out of the code"), and so does a batch that runs
+alone, with the other cores idle. Both go to a second set of sessions with `wide_threads`
+each: `HairNetModel.alone` tells a batch whether another one is running, and `runs_wide`
+is the one place that picks the set.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from http import HTTPStatus
 
 from starlette.types import Message, Send
 
-from ..errors import error_body
+from ..error_answers import error_body
 
 
 @dataclass(frozen=True)

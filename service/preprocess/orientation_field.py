@@ -10,12 +10,13 @@ bright and dark strands and their edges respond alike.
 Few orientations, then the peak interpolated: at each pixel the K sampled energies E(φ_k)
 are fitted with their first circular harmonic, whose peak φ = ½·arg Σ_k E_k e^{2iφ_k} is
 exact for a cos²-like response and unbiased for any response symmetric about the true
-direction; 12 filters give about 1° median error on strand textures (8 give 2.5°, 32 give
-1°). The confidence is that harmonic's share of the energy, |Σ E_k e^{2iφ_k}| / Σ E_k:
-about 0.9 on clean strands, 0.3 on noise. As in the official HairNet tool the estimate can
-be repeated (`passes`): pass n + 1 filters the peak-energy map of pass n, a cleaner line
-drawing of the strands (it helps on noisy photos, and costs a full pass). Pixels below
-`min_confidence` then take the confidence-weighted direction of their neighbourhood
+direction; on strand textures 12 filters reach the median error of 32, 8 fall clearly
+behind. The confidence is that harmonic's share of the energy, |Σ E_k e^{2iφ_k}| / Σ E_k:
+high on clean strands, low on noise (both measured: docs/BENCHMARKS.md, "Figures moved out
+of the code"). As in the official HairNet tool the estimate can be repeated (`passes`):
+pass n + 1 filters the peak-energy map of pass n, a cleaner line drawing of the strands
+(it helps on noisy photos, and costs a full pass). Pixels below `min_confidence` then take
+the confidence-weighted direction of their neighbourhood
 (`hairnet.orientation.smooth_directions`), the others a light smoothing.
 
 Angles here are φ of SPEC §5: radians in [0, π), counter-clockwise from image +x with image

@@ -63,6 +63,7 @@ import numpy as np
 from hairnet import orientation
 from hairnet.bust import Bust
 from hairnet.camera import IMAGE_SIZE, View
+from hairnet.model_folder import GRID, POINTS
 from hairnet.strands import smooth
 
 from . import blend_kernels as bk
@@ -71,7 +72,7 @@ from .fit_params import FitParams
 from .outline import to_outline
 from .tracing import trace
 
-GUIDE_SIDE = 32  # guide cells per side on dense grids (the network's own resolution)
+GUIDE_SIDE = GRID  # guide cells per side on dense grids: the network's own resolution
 
 
 @dataclass(frozen=True)
@@ -215,8 +216,8 @@ def fit_strands(
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels: the first call takes seconds."""
-    strands = np.zeros((4, 100, 3), np.float32)
-    strands[:, :, 1] = 1.85 - np.linspace(0, 0.2, 100)
+    strands = np.zeros((4, POINTS, 3), np.float32)
+    strands[:, :, 1] = 1.85 - np.linspace(0, 0.2, POINTS)
     strands[:, :, 2] = 0.12
     strands[:, :, 0] = np.float32([-0.02, -0.01, 0.01, 0.02])[:, None]
     image = np.zeros((3, IMAGE_SIZE, IMAGE_SIZE), np.float32)

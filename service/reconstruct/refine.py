@@ -18,8 +18,9 @@
    moved onto that surface (`Bust.push_out`'s rule), so no output point is inside the body.
 
 Steps 2–3 are the optional "refinement"; 1 and 4 always run. The loop is compiled
-(service/reconstruct/refine_kernels.py): 30K strands × 100 points take about 190 ms on one core
-of the project's machine and 100–150 ms on two (numpy took 1.1 s), 1K strands about 7 ms.
+(service/reconstruct/refine_kernels.py), several times faster than the numpy version it
+replaced, and large strand counts are split over threads (docs/BENCHMARKS.md, "Figures
+moved out of the code").
 """
 
 from __future__ import annotations

@@ -160,7 +160,7 @@ def refine_strands(
         fade[j] = f * f * (3.0 - 2.0 * f)  # smoothstep from the root
     for start in range(0, n, BLOCK):
         # Gather a block of strands row by row: a strand alone is a column of the layout,
-        # 400 reads 4·M bytes apart (4× slower than this at 30K strands).
+        # 400 reads 4·M bytes apart (several times slower than this at 30K strands).
         b = min(BLOCK, n - start)
         for row in range(3 * p):
             for k in range(b):

@@ -23,7 +23,7 @@ from ..answers.json_body import answer_json
 from ..answers.strand_files import BINARY_CONTENT, answer_file, file_response, zip_frames
 from ..blending import check_latents, fit_target, frame_weights
 from ..deps import RuntimeDep, SettingsDep, TicketDep
-from ..errors import ServiceError, invalid
+from ..error_answers import ServiceError, invalid
 from ..flow import deliver, prepare
 from ..flow.offload import in_thread, run_jobs
 from ..inference.strand_jobs import StrandJob

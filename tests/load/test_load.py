@@ -21,6 +21,7 @@ import httpx
 import psutil
 import pytest
 
+from hairnet.model_folder import ENCODER, STRAND_DECODER
 from tests import harness
 from tests.service.bad_inputs import cases
 from tests.service.svc_helpers import orientation_image, png_bytes, upload
@@ -213,21 +214,21 @@ def _start_broken(base_env, tmp_path, model_dir, breakage) -> tuple[int, str, bo
 
 def test_missing_model_file_exits_naming_it(base_env, tmp_path, model_dir):
     code, log, ready = _start_broken(
-        base_env, tmp_path, model_dir, lambda d: (d / "strand_decoder.onnx").unlink()
+        base_env, tmp_path, model_dir, lambda d: (d / STRAND_DECODER.file).unlink()
     )
     assert code != 0 and not ready
-    assert "strand_decoder.onnx is missing" in log
+    assert f"{tmp_path / 'broken' / STRAND_DECODER.file} is missing" in log
 
 
 def test_corrupt_model_file_exits_naming_it(base_env, tmp_path, model_dir):
     def corrupt(d: Path) -> None:
-        data = bytearray((d / "encoder.onnx").read_bytes())
+        data = bytearray((d / ENCODER.file).read_bytes())
         data[len(data) // 3 : len(data) // 3 + 64] = b"\x00" * 64
-        (d / "encoder.onnx").write_bytes(bytes(data))
+        (d / ENCODER.file).write_bytes(bytes(data))
 
     code, log, ready = _start_broken(base_env, tmp_path, model_dir, corrupt)
     assert code != 0 and not ready
-    assert "encoder.onnx is corrupt" in log
+    assert f"{tmp_path / 'broken' / ENCODER.file} is corrupt" in log
 
 
 # ---------------------------------------------------------------------------- drain

@@ -4,38 +4,48 @@ for that batch only, draining → 503, batching of concurrent requests."""
 from __future__ import annotations
 
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 from service.schemas import Readiness
+from tests.harness import metric, wait_until
 from tests.service.svc_helpers import assert_error, upload, validated
 
 
-def slow(runtime, seconds: float, fail_when=None, slept: threading.Event | None = None):
-    """Wrap the batcher's model call: sleep first (then set `slept`), raise when
-    `fail_when(payloads)`. Returns the batch sizes, in the order the batches ran."""
-    inner = runtime.batcher.run_batch
-    sizes = []
+class Gate:
+    """Wraps the batcher's model call: records each batch's size (in the order the
+    batches ran), holds every batch until `release` is set when built with hold=True,
+    raises when `fail_when(payloads)`. `entered` is set once a batch is in the model, `ran`
+    once one has left it; the tests order events on these, not on sleeps."""
 
-    def run_batch(payloads):
-        sizes.append(len(payloads))
-        time.sleep(seconds)
-        if slept is not None:
-            slept.set()
-        if fail_when is not None and fail_when(payloads):
-            raise RuntimeError("injected session failure")
-        return inner(payloads)
+    def __init__(self, runtime, hold: bool = False, fail_when=None):
+        self.sizes: list[int] = []
+        self.entered, self.ran, self.release = (threading.Event() for _ in range(3))
+        if not hold:
+            self.release.set()
+        self.fail_when = fail_when
+        self.inner = runtime.batcher.run_batch
+        runtime.batcher.run_batch = self
 
-    runtime.batcher.run_batch = run_batch
-    return sizes
+    def __call__(self, payloads):
+        self.sizes.append(len(payloads))
+        self.entered.set()
+        assert self.release.wait(30), "the test never released the model"
+        try:
+            if self.fail_when is not None and self.fail_when(payloads):
+                raise RuntimeError("injected session failure")
+            return self.inner(payloads)
+        finally:
+            self.ran.set()
+
+
+def submit_many(pool, client, png, n: int, **fields) -> list:
+    """n concurrent uploads to /reconstruct on `pool`: their futures."""
+    return [pool.submit(client.post, "/reconstruct", **upload(png, **fields)) for _ in range(n)]
 
 
 def post_many(client, png, n: int, **fields) -> list:
     with ThreadPoolExecutor(n) as pool:
-        futures = [
-            pool.submit(client.post, "/reconstruct", **upload(png, **fields)) for _ in range(n)
-        ]
-        return [f.result() for f in futures]
+        return [f.result() for f in submit_many(pool, client, png, n, **fields)]
 
 
 def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
@@ -43,11 +53,25 @@ def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
     immediate 503 (before any preprocessing), Retry-After from the setting while no
     service rate has been measured."""
     with make_client(queue_size=2, max_batch=1, workers=1, retry_after_s=3) as c:
-        slow(c.app.state.runtime, 0.4)
-        answers = post_many(c, orientation_png, 8, strands=10, format="data")
+        runtime = c.app.state.runtime
+        model = Gate(runtime, hold=True)  # the first request stays in the model
+        with ThreadPoolExecutor(8) as pool:
+            try:
+                futures = submit_many(pool, c, orientation_png, 8, strands=10, format="data")
+                # the three admitted stay in progress while the model is held; the other
+                # five are answered meanwhile
+                wait_until(
+                    lambda: sum(f.done() for f in futures) == 5 and model.entered.is_set(),
+                    60,
+                    "five requests refused, one in the model",
+                )
+                assert runtime.admission.active == 3
+            finally:
+                model.release.set()
+            answers = [f.result(60) for f in futures]
         codes = sorted(r.status_code for r in answers)
-        assert set(codes) == {200, 503}, codes
-        assert codes.count(200) >= 3  # one running + two queued at least
+        assert codes == [200] * 3 + [503] * 5, codes  # one running + two queued, exactly
+        assert model.sizes == [1, 1, 1]
         refused = [r for r in answers if r.status_code == 503]
         for r in refused:
             assert_error(
@@ -65,11 +89,15 @@ def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
 
 
 def test_deadline_gives_504(make_client, orientation_png):
+    """A model call that outlasts the deadline: the answer is the 504, given while the
+    model is still held (answered at the deadline, not after the model call)."""
     with make_client(request_timeout_s=0.3) as c:
-        slept = threading.Event()
-        slow(c.app.state.runtime, 0.8, slept=slept)
-        r = c.post("/reconstruct", **upload(orientation_png, strands=10))
-        assert not slept.is_set()  # answered at the deadline, not after the model call
+        model = Gate(c.app.state.runtime, hold=True)
+        try:
+            r = c.post("/reconstruct", **upload(orientation_png, strands=10))
+            assert not model.ran.is_set()
+        finally:
+            model.release.set()
         assert_error(
             r, 504, "deadline_exceeded", "the request did not finish within its 0.3 s deadline"
         )
@@ -86,7 +114,7 @@ def test_failing_batch_fails_its_callers_only(make_client, orientation_png):
                 return True
             return False
 
-        sizes = slow(runtime, 0.0, fail_once)
+        sizes = Gate(runtime, fail_when=fail_once).sizes
         answers = post_many(c, orientation_png, 3, strands=10, format="data")
         failed = [r for r in answers if r.status_code == 500]
         # the first batch fails, every caller in it; the callers in the later ones get 200
@@ -105,12 +133,36 @@ def test_failing_batch_fails_its_callers_only(make_client, orientation_png):
 
 
 def test_concurrent_requests_share_a_batch(make_client, orientation_png):
-    with make_client(max_batch=8, max_wait_ms=100) as c:
-        sizes = slow(c.app.state.runtime, 0.05)
-        answers = post_many(c, orientation_png, 6, strands=20, format="data")
+    """Six concurrent requests run in at most two batches: those that arrive within the
+    first batch's wait share it; that batch is held in the model until every other request
+    is queued behind it, and these then run together in one batch. One worker: a second
+    one would take the next request at once and wait for company for a time, not an event."""
+    with make_client(max_batch=8, max_wait_ms=100, workers=1) as c:
+        batcher = c.app.state.runtime.batcher
+        before = c.get("/metrics").text  # the load-time warm-up batches are counted too
+        count0, sum0 = (metric(before, f"hairnet_batch_size_{k}") for k in ("count", "sum"))
+        model = Gate(c.app.state.runtime, hold=True)
+        with ThreadPoolExecutor(6) as pool:
+            try:
+                futures = submit_many(pool, c, orientation_png, 6, strands=20, format="data")
+                wait_until(
+                    lambda: model.entered.is_set() and sum(model.sizes) + batcher.depth == 6,
+                    60,
+                    "one batch in the model, the other requests queued behind it",
+                )
+                first = model.sizes[0]
+            finally:
+                model.release.set()
+            answers = [f.result(60) for f in futures]
         assert all(r.status_code == 200 for r in answers)
+        sizes = model.sizes
+        assert sizes == ([first, 6 - first] if first < 6 else [6]), sizes
         assert max(sizes) >= 2, sizes
-        assert max(int(r.headers["x-batch-size"]) for r in answers) >= 2
+        batch_sizes = sorted(int(r.headers["x-batch-size"]) for r in answers)
+        assert batch_sizes == sorted([first] * first + [6 - first] * (6 - first)), batch_sizes
+        metrics = c.get("/metrics").text
+        assert metric(metrics, "hairnet_batch_size_count") - count0 == len(sizes)
+        assert metric(metrics, "hairnet_batch_size_sum") - sum0 == 6
 
 
 def test_draining_refuses_new_work(make_client, orientation_png):

@@ -13,15 +13,15 @@ from service.inference.job_errors import BatchFailed, DeadlineExceeded, QueueFul
 
 
 class Recorder:
-    """run_batch that records its batches; optional delay, failure on a poison payload.
+    """run_batch that records its batches; failure on a poison payload.
 
     started is set when a batch is in the model; with hold=True the first batch then waits
     for `release` (set it to let it finish), so a test orders events without sleeping.
     """
 
-    def __init__(self, delay: float = 0.0, poison: object = None, hold: bool = False):
+    def __init__(self, poison: object = None, hold: bool = False):
         self.batches: list[list] = []
-        self.delay, self.poison = delay, poison
+        self.poison = poison
         self.threads: set[str] = set()
         self.started, self.release = threading.Event(), threading.Event()
         if not hold:
@@ -32,8 +32,6 @@ class Recorder:
         self.batches.append(list(payloads))
         self.started.set()
         assert self.release.wait(10), "the test never released the batch"
-        if self.delay:
-            time.sleep(self.delay)
         if self.poison is not None and self.poison in payloads:
             raise RuntimeError("poisoned batch")
         return [p * 10 for p in payloads]
@@ -52,8 +50,16 @@ async def in_model(rec: Recorder) -> None:
     assert await asyncio.to_thread(rec.started.wait, 10), "no batch reached the model"
 
 
+async def until(condition, what: str, timeout: float = 10.0) -> None:
+    """Let the loop run until `condition()` is true; fail after `timeout` s."""
+    t_end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < t_end, f"{what}: not reached within {timeout} s"
+        await asyncio.sleep(0.001)
+
+
 def test_results_reach_their_callers_in_batches():
-    rec = Recorder(delay=0.02)
+    rec = Recorder()
 
     async def main():
         b = Batcher(rec, max_batch=4, max_wait=0.05, queue_size=100)
@@ -69,28 +75,64 @@ def test_results_reach_their_callers_in_batches():
     assert all(name.startswith("hairnet-model") for name in rec.threads)  # off the loop
 
 
-def test_max_wait_bounds_the_latency_of_a_lone_job():
-    """A lone job waits max_wait for company (at least that long, by the clock the batcher
-    reads), then runs alone; were it never to run, the 10 s timeout fails the test."""
+def test_a_lone_job_waits_for_company_while_every_worker_is_busy():
+    """With its one worker busy gathering, the batcher holds a lone job for company: a job
+    enqueued after the first was taken joins its batch. max_wait is 60 s and the batch is
+    full at two, so no timer decides it: had the first run alone, the batches would differ."""
     rec = Recorder()
 
     async def main():
-        b = Batcher(rec, max_batch=8, max_wait=0.05, queue_size=10)
+        b = Batcher(rec, max_batch=2, max_wait=60, queue_size=10)
         await b.start()
-        t0 = time.monotonic()
-        await asyncio.wait_for(b.submit(1, later(20)), 10)
-        waited = time.monotonic() - t0
+        (first,) = b.enqueue([1], later(90))
+        await until(lambda: b.depth == 0, "the consumer took job 1")
+        assert not rec.started.is_set()  # taken, and waiting for company
+        (second,) = b.enqueue([2], later(90))
+        results = await asyncio.wait_for(asyncio.gather(first, second), 10)
         await b.close()
-        return waited
+        return results
 
-    assert run(main()) >= 0.04  # asyncio may fire a timer up to its clock resolution early
+    assert run(main()) == [10, 20]
+    assert rec.batches == [[1, 2]]
+
+
+def test_max_wait_bounds_the_latency_of_a_lone_job():
+    """A lone job waits at most max_wait for company, then runs alone; were it never to
+    run, the 10 s timeout fails the test. How long it waited is printed, not asserted."""
+    rec = Recorder()
+    waits = []
+
+    class Observer:
+        def queue_depth(self, depth):
+            pass
+
+        def queue_wait(self, seconds):
+            waits.append(seconds)
+
+        def batch(self, size, seconds):
+            pass
+
+        def dropped(self, reason):
+            raise AssertionError(f"job dropped: {reason}")
+
+    async def main():
+        b = Batcher(rec, max_batch=8, max_wait=0.05, queue_size=10, observer=Observer())
+        await b.start()
+        result = await asyncio.wait_for(b.submit(1, later(20)), 10)
+        await b.close()
+        return result
+
+    assert run(main()) == 10
     assert rec.batches == [[1]]
+    assert len(waits) == 1
+    print(f"the lone job waited {1000 * waits[0]:.1f} ms (max_wait 50 ms)")
 
 
 def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
     """With a second worker free, waiting for company gains nothing; once both are busy,
-    jobs gather into batches again."""
-    rec = Recorder(delay=0.05)
+    jobs gather into batches again. Ordered by events: the model holds every batch until
+    the test has queued what it wants behind it; max_wait 60 s, so no timer decides."""
+    rec = Recorder(hold=True)
 
     async def main():
         # max_wait 60 s: had the lone job waited for company, the 10 s timeout would fail
@@ -98,16 +140,31 @@ def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
         await lonely.start()
         lone = await asyncio.wait_for(lonely.submit(1, later(90)), 10)
         await lonely.close()
-        b = Batcher(rec, max_batch=8, max_wait=0.5, queue_size=50, workers=2)
+        b = Batcher(rec, max_batch=4, max_wait=60, queue_size=50, workers=2)
         await b.start()
-        results = await asyncio.gather(*(b.submit(i, later()) for i in range(20)))
+        jobs = b.enqueue([0], later(90))
+        await in_model(rec)  # worker 1 holds [0] (it did not wait: worker 2 was idle)
+        jobs += b.enqueue([1], later(90))
+        await until(lambda: b.depth == 0, "worker 2 took job 1")
+        # both workers busy now: job 1 waits for company, jobs 2-4 fill its batch
+        for i in range(2, 5):
+            jobs += b.enqueue([i], later(90))
+        await until(lambda: len(rec.batches) == 2, "both batches in the model")
+        # both held: sixteen more queue up behind them, then run in full batches
+        for i in range(5, 21):
+            jobs += b.enqueue([i], later(90))
+        rec.release.set()
+        results = await asyncio.wait_for(asyncio.gather(*jobs), 10)
         await b.close()
         return lone, results
 
     lone, results = run(main())
     assert lone == 10
-    assert results == [i * 10 for i in range(20)]
-    assert len(rec.batches) < 20  # the burst was batched, not run as 20 singles
+    assert results == [i * 10 for i in range(21)]
+    assert rec.batches[:2] == [[0], [1, 2, 3, 4]], rec.batches
+    # first in first out, in full batches of 4 (the two workers may finish in either order)
+    assert sorted(rec.batches[2:]) == [[5, 6, 7, 8], [9, 10, 11, 12], [13, 14, 15, 16],
+                                       [17, 18, 19, 20]]  # fmt: skip
 
 
 def test_no_batching_runs_singles():
@@ -202,22 +259,27 @@ def test_submit_raises_deadline_and_cancels_its_job():
 
 @pytest.mark.parametrize("workers, max_wait", [(1, 0.0), (2, 0.0), (2, 0.03), (3, 0.03)])
 def test_close_drains_accepted_jobs_and_refuses_new_ones(workers, max_wait):
-    rec = Recorder(delay=0.05)
+    """close() refuses new jobs at once and waits for the accepted ones: it is still
+    waiting while a batch is held in the model, and every accepted job gets its result."""
+    rec = Recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=2, max_wait=max_wait, queue_size=10, workers=workers)
         await b.start()
-        jobs = [asyncio.ensure_future(b.submit(i, later())) for i in range(5)]
-        await asyncio.sleep(0)
-        closing = asyncio.ensure_future(b.close(timeout=5))
-        await asyncio.sleep(0)
+        jobs = [asyncio.ensure_future(b.submit(i, later(30))) for i in range(5)]
+        await in_model(rec)  # a batch held in the model, the other jobs queued or gathering
+        closing = asyncio.ensure_future(b.close(timeout=30))
+        await asyncio.sleep(0)  # close() has begun: it refuses at once
         with pytest.raises(ShuttingDown):
             b.enqueue([9], later())
+        assert not closing.done() and not any(j.done() for j in jobs)
+        rec.release.set()
         results = await asyncio.gather(*jobs)
         await closing
         return results
 
     assert run(main()) == [0, 10, 20, 30, 40]
+    assert sorted(p for batch in rec.batches for p in batch) == [0, 1, 2, 3, 4]
 
 
 def test_several_workers_run_batches_in_parallel():

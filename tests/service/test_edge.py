@@ -1,7 +1,8 @@
 """Issue 14, the edge: header limits and timeout (service/edge.py), 413 closing the
 connection and chunked uploads cut as they stream, admission before the body is read,
 and the deadline counted from arrival. Against a real uvicorn in a thread of this process
-(the protocol guard lives below ASGI, where TestClient does not reach)."""
+(tests.harness.InProcessServer: the protocol guard lives below ASGI, where TestClient does
+not reach)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,7 @@ import time
 
 import pytest
 
-from tests.harness import wait_until
-from tests.service.live import Live
+from tests.harness import InProcessServer, wait_until
 
 
 def read_answer(sock: socket.socket) -> bytes:
@@ -25,17 +25,19 @@ def read_answer(sock: socket.socket) -> bytes:
     return out
 
 
-def closed_by_server(sock: socket.socket, wait: float = 5.0) -> bool:
+def read_until_closed(sock: socket.socket, wait: float) -> bytes | None:
+    """What the server sends before it closes the connection; None when the connection is
+    still open, silent for `wait` s."""
     sock.settimeout(wait)
+    out = b""
     try:
-        while True:
-            chunk = sock.recv(65536)
-            if not chunk:
-                return True
+        while chunk := sock.recv(65536):
+            out += chunk
     except ConnectionResetError:
-        return True
+        pass
     except TimeoutError:
-        return False
+        return None
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +46,10 @@ def live(make_settings):
         max_header_bytes=8192,
         max_headers=20,
         header_timeout_s=1.0,
+        keep_alive_s=60,  # past every read wait here: only the header timer closes early
         max_body_bytes=65536,
     )
-    with Live(settings) as server:
+    with InProcessServer(settings) as server:
         yield server
 
 
@@ -76,6 +79,10 @@ def test_too_many_headers_is_431(live):
 
 
 def test_slow_head_is_cut_at_the_header_timeout(live):
+    """Heads that never end are answered 408 header_timeout and closed; a connection that
+    sends nothing is closed without a word. The keep-alive timer (60 s) is past the 10 s
+    read wait, so the header timer (1 s) is what closed them; the time it took is printed,
+    not asserted."""
     socks = []
     t0 = time.monotonic()
     for _ in range(5):  # slowloris: heads that never end
@@ -85,12 +92,18 @@ def test_slow_head_is_cut_at_the_header_timeout(live):
     idle = live.connect()  # and one that sends nothing at all
     socks.append(idle)
     try:
-        for s in socks:
-            assert closed_by_server(s, wait=10.0)
-        assert time.monotonic() - t0 < 8.0  # header_timeout_s = 1, generous on a busy host
+        answers = [read_until_closed(s, wait=10.0) for s in socks]
     finally:
         for s in socks:
             s.close()
+    print(f"6 slow connections closed within {time.monotonic() - t0:.2f} s (header timeout 1 s)")
+    *heads, silent = answers
+    for answer in heads:
+        assert answer is not None, "a slow head was never cut"
+        assert answer.startswith(b"HTTP/1.1 408"), answer[:200]
+        assert b"connection: close" in answer
+        assert b'"header_timeout"' in answer and b"did not arrive within 1 s" in answer
+    assert silent == b"", silent  # closed, and nothing said to a client that said nothing
     with live.connect() as s:  # the server still answers
         s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
         s.settimeout(10)
@@ -146,7 +159,7 @@ def test_refused_before_the_body_is_read(make_settings, orientation_png):
     """With the budget full, a request is answered 503 on its headers alone (the body it
     announces never comes: any answer at all is one given before reading it)."""
     settings = make_settings(max_in_flight=1, request_timeout_s=20)
-    with Live(settings) as server:
+    with InProcessServer(settings) as server:
         admission = server.app.state.runtime.admission
         ticket = admission.admit()  # the one slot, taken
         try:
@@ -172,7 +185,7 @@ def test_admitted_at_the_head_and_given_back_when_the_client_leaves(make_setting
         b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
         b"Content-Type: multipart/form-data; boundary=b\r\nContent-Length: 1000\r\n\r\n"
     )
-    with Live(settings) as server:
+    with InProcessServer(settings) as server:
         admission = server.app.state.runtime.admission
         first = server.connect()
         first.sendall(head)  # admitted, then waits for a body that never comes
@@ -192,7 +205,7 @@ def test_admitted_at_the_head_and_given_back_when_the_client_leaves(make_setting
 def test_deadline_counts_from_arrival(make_settings, orientation_png):
     """A slow upload uses up its deadline: cut when the body is in (504), not served late."""
     settings = make_settings(request_timeout_s=1.0)
-    with Live(settings) as server:
+    with InProcessServer(settings) as server:
         head = (
             b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
             b"Content-Type: multipart/form-data; boundary=b\r\n"
@@ -206,7 +219,7 @@ def test_deadline_counts_from_arrival(make_settings, orientation_png):
             s.sendall(head + b"Content-Length: %d\r\n\r\n" % len(body))
             half = len(body) // 2
             s.sendall(body[:half])
-            time.sleep(1.3)  # past the deadline before the body is complete
+            time.sleep(1.3)  # the behaviour under test: a slow upload outlives its deadline
             s.sendall(body[half:])
             answer = read_answer_once(s)
         assert answer.startswith(b"HTTP/1.1 504"), answer[:300]  # cut, not served late

@@ -51,8 +51,9 @@ def test_budget_is_held_until_a_cut_stage_thread_ends(make_client, orientation_p
             release.set()
         wait_until(lambda: admission.active == 0, 30, "the slot freed")
         monkeypatch.setattr(prepare, "prepare_job", inner)
+        admission.timeout_s = 60.0  # the next deadline long enough for a busy machine
         r = c.post("/reconstruct", **upload(orientation_png, strands=10, format="data"))
-        assert r.status_code == 200
+        assert r.status_code == 200  # admitted again once the slot is free
         metrics = c.get("/metrics").text
         assert 'hairnet_admission_total{result="expired",stage="preprocess"} 1.0' in metrics
         assert 'hairnet_admission_total{result="refused",stage="arrival"} 1.0' in metrics
@@ -113,51 +114,75 @@ def test_json_answers_are_written_in_pieces(make_client, orientation_png):
 
 def test_healthz_answers_during_the_largest_request_and_answer(make_client, orientation_png):
     """/healthz keeps answering while a 30K-strand JSON answer, a 16 × 7,500-strand JSON
-    answer and the largest JSON body allowed are being handled. The bound here is loose
-    (0.5 s at the 99th percentile on a loaded CI machine with the test's own client threads
-    competing for the GIL); bench.throughput --burst measures the 50 ms figure."""
+    answer and the largest JSON body allowed are being handled: every probe answers 200,
+    and probes start and finish while each of the two large answers is in progress (the
+    loop is not held for the whole of either). The probes' latency is printed, not
+    asserted: bench.throughput --burst measures the 50 ms target."""
     big_json = b'{"latents": [' + b",".join([b"[" + b",".join([b"0.0001"] * 512) + b"]"] * 16)
     big_json += b'], "strands": 10, "format": "data"}'
     with make_client() as c:
         stop = threading.Event()
+        events: list[tuple] = []  # in the order they happened (list.append is atomic)
         latencies: list[float] = []
+        failures: list[BaseException] = []
 
         def poll() -> None:
-            while not stop.is_set():
-                t0 = time.perf_counter()
-                assert c.get("/healthz").status_code == 200
-                latencies.append(time.perf_counter() - t0)
-                time.sleep(0.01)
+            try:
+                while not stop.is_set():
+                    events.append(("probe",))
+                    t0 = time.perf_counter()
+                    status = c.get("/healthz").status_code
+                    latencies.append(time.perf_counter() - t0)
+                    events.append(("answered", status))
+                    time.sleep(0.01)  # pacing, not ordering: ~100 probes a second
+            except BaseException as e:  # fails the test below, not just this thread
+                failures.append(e)
 
-        def heavy() -> list[int]:
-            return [
-                c.post("/reconstruct", **upload(orientation_png, strands=30000)).status_code,
-                c.post(
-                    "/interpolate",
-                    json={"latents": [Z, Z], "steps": 16, "strands": 7500, "refine": False},
-                ).status_code,
-                c.post(
-                    "/interpolate",
-                    content=big_json,
-                    headers={"content-type": "application/json"},
-                ).status_code,
-            ]
+        def call(name: str, *args, **kwargs) -> int:
+            events.append(("start", name))
+            try:
+                return c.post(*args, **kwargs).status_code
+            finally:
+                events.append(("end", name))
 
         poller = threading.Thread(target=poll)
         poller.start()
         try:
-            codes = heavy()
+            wait_until(lambda: ("answered", 200) in events, 30, "a first /healthz answer")
+            codes = [
+                call("30K strands", "/reconstruct", **upload(orientation_png, strands=30000)),
+                call(
+                    "16 × 7,500 strands",
+                    "/interpolate",
+                    json={"latents": [Z, Z], "steps": 16, "strands": 7500, "refine": False},
+                ),
+                call(
+                    "largest body",
+                    "/interpolate",
+                    content=big_json,
+                    headers={"content-type": "application/json"},
+                ),
+            ]
         finally:
             stop.set()
-            poller.join()
+            poller.join(60)
+        assert not poller.is_alive(), "a /healthz probe never came back"
+        assert not failures, failures
         assert codes == [200, 200, 200], codes
-        assert len(latencies) >= 5
+        answers = [e[1] for e in events if e[0] == "answered"]
+        assert len(answers) >= 5 and set(answers) == {200}, answers
+        for name in ("30K strands", "16 × 7,500 strands"):
+            during = events[events.index(("start", name)) : events.index(("end", name))]
+            # a probe sent after the request began and answered before it ended
+            kinds = [e[0] for e in during]
+            assert "probe" in kinds and "answered" in kinds[kinds.index("probe") :], (
+                f"no /healthz answered while the {name} request was in progress"
+            )
         p99 = float(np.percentile(latencies, 99))
         print(
             f"/healthz during heavy work: {len(latencies)} probes, "
             f"median {1000 * statistics.median(latencies):.1f} ms, p99 {1000 * p99:.1f} ms"
         )
-        assert p99 < 0.5, sorted(latencies)[-5:]
 
 
 # ---------------------------------------------------------------- decoding
@@ -220,26 +245,54 @@ def test_decode_cost_from_the_header():
 
 
 def test_concurrent_decodes_are_capped(monkeypatch):
+    """Six threads decode twelve images with a cap of 2: every decode is held inside the
+    slot until the test has seen two inside and the other four waiting for a slot; no
+    more than two are ever inside. No sleep: the test waits for those states."""
+    from contextlib import contextmanager
+
     from PIL import Image
 
     buf = io.BytesIO()
     Image.fromarray(np.zeros((64, 64, 3), np.uint8)).save(buf, "PNG")
     data = buf.getvalue()
-    inner = intake.open_image
-    state = {"now": 0, "max": 0}
+    inner_open, inner_slot = intake.open_image, intake.decode_slot
+    state = {"now": 0, "max": 0, "waiting": 0, "done": 0}
     lock = threading.Lock()
+    release = threading.Event()
+
+    @contextmanager
+    def watched_slot():
+        with lock:
+            state["waiting"] += 1
+        with inner_slot():
+            with lock:
+                state["waiting"] -= 1
+            yield
 
     def counting(*args, **kwargs):
         with lock:
             state["now"] += 1
             state["max"] = max(state["max"], state["now"])
-        time.sleep(0.05)
+        assert release.wait(30), "the test never released the decodes"
         with lock:
             state["now"] -= 1
-        return inner(*args, **kwargs)
+            state["done"] += 1
+        return inner_open(*args, **kwargs)
 
     monkeypatch.setattr(intake, "open_image", counting)
+    monkeypatch.setattr(intake, "decode_slot", watched_slot)
     intake.set_max_decodes(2)
     with ThreadPoolExecutor(6) as pool:
-        list(pool.map(lambda _: intake.decode_image(data), range(12)))
-    assert state["max"] == 2
+        try:
+            futures = [pool.submit(intake.decode_image, data) for _ in range(12)]
+            wait_until(
+                lambda: state["now"] == 2 and state["waiting"] == 4,
+                30,
+                "two decodes inside their slots, four waiting for one",
+            )
+            assert state["done"] == 0 and state["max"] == 2, state
+        finally:
+            release.set()
+        decoded = [f.result(30) for f in futures]
+    assert all(d.rgb.shape == (64, 64, 3) for d in decoded)
+    assert state["max"] == 2 and state["done"] == 12, state

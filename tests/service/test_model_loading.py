@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
 from fastapi.testclient import TestClient
 
-from hairnet.model_folder import FILES, ModelLoadError
+from hairnet.model_folder import (
+    DECODER,
+    ENCODER,
+    FILES,
+    GRAPHS,
+    META,
+    STRAND_DECODER,
+    ModelLoadError,
+    graph_prefix,
+)
 from service.app import create_app
 from service.inference.model import HairNetModel
 
@@ -40,10 +50,10 @@ def test_large_strand_decodes_run_on_the_wide_session(dev_model_dir):
 
     class Spy:
         def run(self, names, feeds):
-            calls.append(feeds["features"].shape)
+            calls.append(feeds[STRAND_DECODER.input].shape)
             return wide.run(names, feeds)
 
-    wide, m.wide["strand_decoder"] = m.wide["strand_decoder"], Spy()
+    wide, m.wide[STRAND_DECODER.name] = m.wide[STRAND_DECODER.name], Spy()
     rng = np.random.default_rng(0)
     side = int(np.sqrt(WIDE_CELLS)) + 1  # just over the line
     large = rng.standard_normal((1, m.info.feature_channels, side, side), np.float32)
@@ -86,11 +96,11 @@ def test_a_batch_alone_runs_on_the_wide_sessions(dev_model_dir):
     m.sessions = {k: Spy(k, v) for k, v in m.sessions.items()}
     job = StrandJob(image=np.zeros((3, 256, 256), np.float32), grid=GridCache(m.bust, m.scalp)(100))
     run_batch(m, [job])
-    assert used == ["wide encoder", "wide decoder", "wide strand_decoder"]
+    assert used == [f"wide {g.name}" for g in GRAPHS]
     used.clear()
     with m.alone():  # another batch is running
         run_batch(m, [job])
-    assert used == ["encoder", "decoder", "strand_decoder"]
+    assert used == [g.name for g in GRAPHS]
 
 
 def test_missing_folder(tmp_path):
@@ -106,13 +116,14 @@ def test_missing_file_is_named(broken, name):
 
 
 def test_missing_int8_file_is_named(broken):
-    (broken / "int8" / "decoder.onnx").unlink()
-    with pytest.raises(ModelLoadError, match="int8/decoder.onnx is missing"):
+    small = graph_prefix("int8") + DECODER.file  # int8/decoder.onnx
+    (broken / small).unlink()
+    with pytest.raises(ModelLoadError, match=f"model file {broken / small} is missing"):
         HairNetModel.load(broken, precision="int8")
 
 
 def test_corrupt_file_fails_its_hash(broken):
-    path = broken / "strand_decoder.onnx"
+    path = broken / STRAND_DECODER.file
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
@@ -121,33 +132,34 @@ def test_corrupt_file_fails_its_hash(broken):
 
 
 def test_corrupt_file_without_hash_fails_to_load(broken):
-    meta = json.loads((broken / "model.json").read_text())
+    meta = json.loads((broken / META).read_text())
     del meta["files"]
-    (broken / "model.json").write_text(json.dumps(meta))
-    (broken / "encoder.onnx").write_bytes(b"this is not an onnx file")
-    with pytest.raises(ModelLoadError, match=f"model file {broken / 'encoder.onnx'} could not"):
+    (broken / META).write_text(json.dumps(meta))
+    (broken / ENCODER.file).write_bytes(b"this is not an onnx file")
+    with pytest.raises(ModelLoadError, match=f"model file {broken / ENCODER.file} could not"):
         HairNetModel.load(broken)
 
 
 def test_swapped_graphs_are_caught(broken):
-    meta = json.loads((broken / "model.json").read_text())
+    meta = json.loads((broken / META).read_text())
     del meta["files"]
-    (broken / "model.json").write_text(json.dumps(meta))
-    shutil.copyfile(broken / "decoder.onnx", broken / "encoder.onnx")
-    with pytest.raises(ModelLoadError, match="has inputs \\('z',\\) and outputs"):
+    (broken / META).write_text(json.dumps(meta))
+    shutil.copyfile(broken / DECODER.file, broken / ENCODER.file)
+    # the decoder's inputs where the encoder's belong
+    with pytest.raises(ModelLoadError, match=re.escape(f"has inputs {DECODER.inputs} and outputs")):
         HairNetModel.load(broken)
 
 
 def test_bad_model_json(broken):
-    (broken / "model.json").write_text("{not json")
-    with pytest.raises(ModelLoadError, match="model.json is not valid JSON"):
+    (broken / META).write_text("{not json")
+    with pytest.raises(ModelLoadError, match=f"model file {broken / META} is not valid JSON"):
         HairNetModel.load(broken)
 
 
 def test_app_does_not_start_without_its_model(make_settings, broken, caplog):
-    (broken / "decoder.onnx").unlink()
+    (broken / DECODER.file).unlink()
     app = create_app(make_settings(model_dir=broken))
-    with pytest.raises(ModelLoadError, match="decoder.onnx is missing"):
+    with pytest.raises(ModelLoadError, match=f"model file {broken / DECODER.file} is missing"):
         with TestClient(app):
             pass
     assert app.state.runtime is None  # never ready

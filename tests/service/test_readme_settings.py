@@ -1,19 +1,20 @@
-"""The README documents every setting the service reads."""
+"""The README and docs/SERVICE.md carry the settings table generated from `Settings`, whole."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from service.settings import Settings
+import pytest
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+from service.settings_table import settings_table
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_every_setting_is_in_the_readme():
-    text = README.read_text()
-    missing = [
-        f"HAIRNET_{name.upper()}"
-        for name in Settings.model_fields
-        if f"`HAIRNET_{name.upper()}`" not in text
-    ]
-    assert not missing, f"README lacks {missing}"
+@pytest.mark.parametrize("doc", ["README.md", "docs/SERVICE.md"])
+def test_doc_has_the_generated_settings_table(doc):
+    # a changed default, description or new setting must be regenerated into both
+    # documents: `python -m service.settings_table`
+    assert settings_table() in (ROOT / doc).read_text(), (
+        f"{doc}'s settings table differs from `python -m service.settings_table`"
+    )

@@ -19,14 +19,14 @@ from schemathesis.checks import (  # noqa: E402
     status_code_conformance,
 )
 
-from tests.service.live import Live  # noqa: E402
+from tests.harness import InProcessServer  # noqa: E402
 
 EXAMPLES = int(os.environ.get("HAIRNET_SCHEMATHESIS_EXAMPLES", "25"))
 
 
 @pytest.fixture(scope="module")
 def live_schema(make_settings):
-    with Live(make_settings(max_strands=2000, request_timeout_s=30)) as server:
+    with InProcessServer(make_settings(max_strands=2000, request_timeout_s=30)) as server:
         yield schemathesis.openapi.from_url(server.url + "/openapi.json")
 
 

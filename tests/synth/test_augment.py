@@ -9,7 +9,7 @@ from hairnet.camera import View
 from hairnet.scalp import grid_scalp
 from training.synth.augment import blend, mirror
 from training.synth.grow import generate
-from training.synth.render import render
+from training.synth.sample_render import render
 from training.synth.styles import random_style
 
 

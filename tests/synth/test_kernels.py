@@ -11,7 +11,7 @@ from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix, project, r
 from hairnet.render import body_depth, visibility
 from hairnet.strands import resample
 from training.synth import kernels
-from training.synth.render import hair_zbuffer
+from training.synth.sample_render import hair_zbuffer
 
 VIEWS = [View(), View(ry=180), View(rx=-10, ry=60, rz=8, tx=0.05, ty=-0.04, tz=-0.3)] + [
     random_view(np.random.default_rng(i)) for i in range(3)

@@ -8,7 +8,7 @@ from hairnet import orientation
 from hairnet.camera import View
 from training.synth.dataset import make_sample
 from training.synth.photo import photo_image, shaded_picture
-from training.synth.render import render
+from training.synth.sample_render import render
 
 
 def test_photo_way_directions_follow_the_strands_with_photo_like_error(long_straight, bust):

@@ -6,7 +6,7 @@ import numpy as np
 
 from hairnet import orientation
 from hairnet.camera import View
-from training.synth.render import render
+from training.synth.sample_render import render
 
 
 def test_encoding_ranges_and_labels(long_straight, bust):

@@ -1,14 +1,23 @@
 """Training, resume, export and evaluation end to end on tiny shards (smoke config)."""
 
 import json
-import os
 
 import numpy as np
 import pytest
 import torch
 
 from hairnet.checksum import sha256
-from hairnet.model_folder import GEOMETRY, GRAPH_FILES, SMALL
+from hairnet.model_folder import (
+    ENCODER,
+    GEOMETRY,
+    GRAPH_FILES,
+    IMAGE_SHAPE,
+    META,
+    SMALL,
+    STRAND_DECODER,
+    output_shapes,
+)
+from hairnet.onnx_session import onnx_session
 from training.export import export
 from training.losses import HairLoss
 from training.model import HairNet
@@ -131,39 +140,49 @@ def test_export_folder(exported):
         assert info["files"][f] == sha256(folder / f)
     for f in GRAPH_FILES:
         assert (folder / SMALL / f).exists()
-    saved = json.loads((folder / "model.json").read_text())
+    saved = json.loads((folder / META).read_text())
     assert saved["feature_channels"] == 16 and saved["training"]["step"] == 6
     assert max(saved["parity_fp32_max_abs"].values()) <= 1e-4
     assert saved["small_variant"]["kind"].startswith("int8-qdq")
     assert saved["small_variant"]["point_distance_mean_m"] < 0.05
 
 
+def strand_decode_shapes(folder, n: int, h: int, w: int, info: dict) -> tuple[list, list]:
+    """The shapes of the strand decoder's outputs in `folder` for n random h × w features,
+    and the ones the contract (model_folder.output_shapes) says they must have."""
+    channels = info["feature_channels"]
+    sd = onnx_session(folder / STRAND_DECODER.file)
+    features = np.random.rand(n, channels, h, w).astype(np.float32)
+    got = sd.run(list(STRAND_DECODER.outputs), {STRAND_DECODER.input: features})
+    want = output_shapes(n, info["z_dim"], channels, h, w)
+    return [o.shape for o in got], [want[name] for name in STRAND_DECODER.outputs]
+
+
 def test_onnx_dynamic_shapes(exported):
-    import onnxruntime as ort
-
-    folder, _ = exported
-    sd = ort.InferenceSession(str(folder / "strand_decoder.onnx"))
-    p, c = sd.run(None, {"features": np.random.rand(3, 16, 48, 48).astype(np.float32)})
-    assert p.shape == (3, 300, 48, 48) and c.shape == (3, 100, 48, 48)
-    p, _ = sd.run(None, {"features": np.random.rand(1, 16, 2, 3).astype(np.float32)})
-    assert p.shape == (1, 300, 2, 3)  # the service's load-time check uses H, W = 2, 3
-    enc = ort.InferenceSession(str(folder / "encoder.onnx"))
-    (z,) = enc.run(None, {"image": np.random.rand(5, 3, 256, 256).astype(np.float32)})
-    assert z.shape == (5, 32)
+    folder, info = exported
+    got, want = strand_decode_shapes(folder, 3, 48, 48, info)
+    assert got == want
+    got, want = strand_decode_shapes(folder, 1, 2, 3, info)  # the service's load-time H, W
+    assert got == want
+    enc = onnx_session(folder / ENCODER.file)
+    image = np.random.rand(5, *IMAGE_SHAPE).astype(np.float32)
+    (z,) = enc.run(list(ENCODER.outputs), {ENCODER.input: image})
+    assert z.shape == (5, info["z_dim"]) == (5, 32)  # the smoke config's latent
 
 
-@pytest.mark.skipif(not os.environ.get("HAIRNET_SLOW_TESTS"), reason="set HAIRNET_SLOW_TESTS=1")
-def test_export_dynamo(run, tmp_path):
+def test_export_default_exporter(run, tmp_path):
+    """The exporter `make export` and `python -m training.export` use (torch.export, the
+    dynamo path; the other tests take the faster TorchScript one), with the fp16 small
+    variant it writes when no calibration data is given; both precisions decode with
+    dynamic N, H, W."""
     out, _ = run
-    import onnxruntime as ort
-
-    info = export(out / "ckpt-latest.pt", tmp_path / "m")  # the default exporter, fp16 variant
+    info = export(out / "ckpt-latest.pt", tmp_path / "m")
     assert max(info["parity_fp32_max_abs"].values()) <= 1e-4
     assert info["small_variant"]["kind"] == "fp16"
-    for folder in (tmp_path / "m", tmp_path / "m" / "int8"):
-        sd = ort.InferenceSession(str(folder / "strand_decoder.onnx"))
-        p, _ = sd.run(None, {"features": np.random.rand(2, 16, 2, 3).astype(np.float32)})
-        assert p.shape == (2, 300, 2, 3)
+    for folder in (tmp_path / "m", tmp_path / "m" / SMALL):
+        for n, h, w in ((2, 2, 3), (1, 48, 48)):
+            got, want = strand_decode_shapes(folder, n, h, w, info)
+            assert got == want, (folder, n, h, w)
 
 
 def test_init_from_an_exported_model_round_trips_its_weights(run, exported):
@@ -191,7 +210,7 @@ def test_init_starts_training_from_the_shipped_weights(exported, shards, tmp_pat
     for k, v in start.items():  # one step at a vanishing lr: still the shipped weights
         torch.testing.assert_close(after[k], v, rtol=0, atol=1e-5, msg=k)
     # the export records where the run started: the chunk behind the init model, and totals
-    before = json.loads((folder / "model.json").read_text())["training"]
+    before = json.loads((folder / META).read_text())["training"]
     info = export(tmp_path / "ckpt-latest.pt", tmp_path / "next", dynamo=False)
     (chunk,) = info["lineage"]
     assert chunk["step"] == before["step"] and chunk["images_seen"] == before["images_seen"]

@@ -4,10 +4,10 @@ This is a one-off tool: its outputs are committed under `models/third_party/medi
 the service never runs it. It needs its own environment, because mediapipe 0.10.14 pins
 numpy<2 and protobuf<5 (docs/SPEC.md §10):
 
-    python3 -m venv /work/venvs/convert
-    /work/venvs/convert/bin/pip install "mediapipe==0.10.14" "numpy<2" "protobuf<5" \
+    python3 -m venv .venv-convert
+    .venv-convert/bin/pip install "mediapipe==0.10.14" "numpy<2" "protobuf<5" \
         tensorflow-cpu tf2onnx onnx onnxruntime
-    /work/venvs/convert/bin/python tools/convert_mediapipe/convert.py
+    .venv-convert/bin/python tools/convert_mediapipe/convert.py
 
 What it does, for each model:
 1. `tf2onnx.convert.from_tflite` (opset 17). The inputs stay NHWC, as in TFLite.

@@ -26,7 +26,7 @@ from hairnet.strands import curvature
 
 from .augment import blend_pair, mirror
 from .grow import DENSE, Hairstyle, generate
-from .render import render
+from .sample_render import render
 from .styles import CLASSES, GENERATOR, random_style
 
 # generator versions (styles.py): 2 drapes, tucks, short cuts, a real class mix; 3 more long
@@ -214,7 +214,7 @@ def write_dataset(
 def _single_threaded() -> None:
     """One thread per worker process: the pool already fills the cores, and OpenCV's or
     BLAS's own threads would only fight the other workers (and a training run) for them
-    (measured: 2x slower generation with OpenBLAS threads left on)."""
+    (measured: generation ran much slower with OpenBLAS threads left on)."""
     import cv2
     from threadpoolctl import threadpool_limits
 

@@ -1,9 +1,9 @@
 """Compiled inner loops of the generator and the renderer (numba, training extra only).
 
-The same maths in plain numpy ran at ~2.5 s per hairstyle, mostly interpreter overhead on
-100 small steps; compiled, a hairstyle grows in a few tens of milliseconds. Collisions with
-the bust use the shared compiled tests of `hairnet.collide`; the service never imports
-this module.
+The same maths in plain numpy was slow, mostly interpreter overhead on 100 small steps;
+compiled, a hairstyle grows many times faster (docs/BENCHMARKS.md, "Figures moved out of
+the code"). Collisions with the bust use the shared compiled tests of `hairnet.collide`;
+the service never imports this module.
 
 The renderer's kernels (`splat_strands`, `body_depth`, `visibility`) redo the SPEC camera
 of hairnet.camera point by point instead of over (n, 100, 3) float64 temporaries, which
@@ -42,9 +42,9 @@ def integrate(roots, d0, comb, fall, jitter, h, stiff, rate, margin, ell, steps)
     ell : (K, 6) float64 ellipsoids; steps : int
     returns : (n, steps + 1, 3) float64 polylines, metres
 
-    ~50 ms for 11,000 strands × 99 steps on one core (was ~150 ms): scalars instead of
-    (3,) temporaries, the wobble's sine by rotation, and a cheap outside test that spares
-    most steps the push-out and the re-step.
+    Several times faster than its first compiled version: scalars instead of (3,)
+    temporaries, the wobble's sine by rotation, and a cheap outside test that spares most
+    steps the push-out and the re-step.
     """
     n = roots.shape[0]
     col = colliders(ell)
@@ -98,8 +98,8 @@ def clump(path, c, k, pull):
     pull : (m,) float64 share of the way to the mean at each point (0 root … strength tip)
     returns : (n, m, 3) float64
 
-    One pass to sum, one to pull, over contiguous rows: ~8 ms for 11,000 × 100 points,
-    against ~32 ms for the numpy sort, gather and broadcast temporaries.
+    One pass to sum, one to pull, over contiguous rows: several times faster than the
+    numpy sort, gather and broadcast temporaries.
     """
     n, m, _ = path.shape
     flat = path.reshape(n, m * 3)
@@ -225,11 +225,11 @@ def splat_strands(strands, cam, focal, zbuf, dcol, drow):
     """Project polylines and z-buffer their segments, sampled at ≤ 0.7 px, nearest wins.
 
     Replaces project → per-segment direction → splat over (n, p) float64 temporaries
-    (~35 ms per view for 11,000 × 100 points on one core, against ~110 ms, and no BLAS
-    threads fighting the other workers): each point is projected once, in registers, and
-    a pixel keeps its winning segment's pixel vector; its angle is taken afterwards, per
-    pixel, by hairnet.orientation.direction_angle. Buffers are updated in place, so
-    calls for several strand sets in turn equal one call on their concatenation.
+    (several times faster, and no BLAS threads fighting the other workers): each point
+    is projected once, in registers, and a pixel keeps its winning segment's pixel
+    vector; its angle is taken afterwards, per pixel, by
+    hairnet.orientation.direction_angle. Buffers are updated in place, so calls for
+    several strand sets in turn equal one call on their concatenation.
 
     strands : (n, p, 3) float, metres, world frame
     cam : (3, 4) float64 camera matrix; focal : pixels
@@ -258,7 +258,7 @@ def splat_strands(strands, cam, focal, zbuf, dcol, drow):
                     z = z0 + (z1 - z0) * t
                     c = int(math.floor(x0 + (x1 - x0) * t))
                     r = int(math.floor(y0 + (y1 - y0) * t))
-                    # `&`, not `and`: one branch instead of five (~20 % faster)
+                    # `&`, not `and`: one branch instead of five (measurably faster)
                     if (z > 0) & (c >= 0) & (c < size) & (r >= 0) & (r < size):
                         if z < zbuf[r, c]:
                             zbuf[r, c] = z
@@ -294,7 +294,7 @@ def body_depth(cam, focal, ell, size, image_size):
     size : rays per side over the image_size-px image
     returns : (size, size) float64 metres, inf where the ray misses
 
-    ~2 ms per 256×256 view, against ~10 ms for the numpy (size, size, 3) temporaries.
+    Several times faster than the numpy (size, size, 3) temporaries.
     """
     out = np.full((size, size), np.inf)
     _, q, cq, inv = bust_spaces(cam, ell)

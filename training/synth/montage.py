@@ -17,7 +17,7 @@ from hairnet.camera import random_view
 
 from .grow import generate
 from .preview import orientation_picture, preview_sheet
-from .render import render
+from .sample_render import render
 from .styles import CLASSES, random_style
 
 TILE = 256
