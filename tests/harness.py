@@ -66,15 +66,10 @@ def metric(text: str, name: str, **labels: str) -> float | None:
     return None
 
 
-@dataclass
-class Server:
-    """A service process. `url` is http://127.0.0.1:PORT."""
+class LocalPort:
+    """What both servers share: the app on 127.0.0.1:`port` (set by the subclass)."""
 
-    env: dict[str, str | None] = field(default_factory=dict)
-    module: str = "service"
-    port: int = field(default_factory=free_port)
-    proc: subprocess.Popen | None = None
-    log_path: Path | None = None
+    port: int
 
     @property
     def url(self) -> str:
@@ -83,6 +78,17 @@ class Server:
     def connect(self, timeout: float = 10.0) -> socket.socket:
         """A raw TCP connection to the server."""
         return socket.create_connection(("127.0.0.1", self.port), timeout=timeout)
+
+
+@dataclass
+class Server(LocalPort):
+    """A service process. `url` is http://127.0.0.1:PORT."""
+
+    env: dict[str, str | None] = field(default_factory=dict)
+    module: str = "service"
+    port: int = field(default_factory=free_port)
+    proc: subprocess.Popen | None = None
+    log_path: Path | None = None
 
     @property
     def pid(self) -> int:
@@ -164,7 +170,7 @@ class Server:
         self.stop()
 
 
-class InProcessServer:
+class InProcessServer(LocalPort):
     """uvicorn serving `create_app(settings)` in a daemon thread of this process, with the
     edge options of `python -m service`; `app` is the app it serves."""
 
@@ -189,14 +195,6 @@ class InProcessServer:
         )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def connect(self, timeout: float = 10.0) -> socket.socket:
-        """A raw TCP connection to the server."""
-        return socket.create_connection(("127.0.0.1", self.port), timeout=timeout)
 
     def __enter__(self) -> InProcessServer:
         self.thread.start()
