@@ -74,10 +74,10 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 
 # the training set: 10,000 hairstyles of one seed and generator version. A chunk trains on
 # fresh hairstyles once the network fits the last set's much better than unseen ones
-# (docs/TRAINING.md); data/train-v2 is seed 2 of generator 2 (chunks 2–6), data/train-v2-s3
-# seed 3 (chunk 7, 1.6.0), data/train-v3-s4 seed 4 of generator 3 (chunk 8, 1.7.0, seen
-# ~3.5 times each: the next chunk trains on it again).
-SEED ?= 4
+# (docs/TRAINING.md), or when a new machine has to make a set anyway; data/train-v2 is seed 2
+# of generator 2 (chunks 2–6), data/train-v2-s3 seed 3 (chunk 7, 1.6.0), data/train-v3-s4
+# seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9).
+SEED ?= 5
 GENERATOR ?= 3
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 

@@ -25,6 +25,13 @@ def _meta(folder: str | None) -> dict:
 HARDWARE = "2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch CPU, shared with other work"
 
 
+def data_source(meta: dict) -> str:
+    """A shard folder's source as the card names it: the generator's version, or real
+    hair models (`training.synth.usc`, generator_version "real")."""
+    version = str(meta.get("generator_version"))
+    return f"generator v{version}" if version.isdigit() else "real hair models (training.synth.usc)"
+
+
 def card(
     model: Path,
     eval_dir: Path,
@@ -91,7 +98,7 @@ def card(
         "database is reachable here) |",
         f"| training set | `{tr.get('data_dir')}`: seed {recipe.get('seed')}, "
         f"{train_meta.get('shards', '?')} shards × {recipe.get('shard_size', '?')} hairstyles"
-        f" × {recipe.get('views', '?')} views, generator v{train_meta.get('generator_version')}"
+        f" × {recipe.get('views', '?')} views, {data_source(train_meta)}"
         " |",
         f"| test set | `{test_data}`: seed {test_meta.get('recipe', {}).get('seed')}, "
         f"{test_meta.get('recipe', {}).get('count')} hairstyles × "

@@ -38,7 +38,9 @@ class Observer(Protocol):
     def dropped(self, reason: str) -> None: ...
 
 
-class _Silent:
+class Silent:
+    """An `Observer` that ignores every event (subclass it to watch some)."""
+
     def queue_depth(self, depth: int) -> None: ...
     def queue_wait(self, seconds: float) -> None: ...
     def batch(self, size: int, seconds: float) -> None: ...
@@ -83,7 +85,7 @@ class Batcher:
         self.run_batch = run_batch
         self.max_batch, self.max_wait = max_batch, max_wait
         self.queue_size, self.workers = queue_size, workers
-        self.observer: Observer = observer or _Silent()
+        self.observer: Observer = observer or Silent()
         self._pending: deque[Job] = deque()
         self._arrived: asyncio.Event | None = None
         self._consumers: list[asyncio.Task] = []

@@ -3,39 +3,12 @@ for that batch only, draining → 503, batching of concurrent requests."""
 
 from __future__ import annotations
 
-import threading
 from concurrent.futures import ThreadPoolExecutor
 
 from service.schemas import Readiness
 from tests.harness import metric, wait_until
+from tests.model_gate import ModelGate
 from tests.service.svc_helpers import assert_error, upload, validated
-
-
-class Gate:
-    """Wraps the batcher's model call: records each batch's size (in the order the
-    batches ran), holds every batch until `release` is set when built with hold=True,
-    raises when `fail_when(payloads)`. `entered` is set once a batch is in the model, `ran`
-    once one has left it; the tests order events on these, not on sleeps."""
-
-    def __init__(self, runtime, hold: bool = False, fail_when=None):
-        self.sizes: list[int] = []
-        self.entered, self.ran, self.release = (threading.Event() for _ in range(3))
-        if not hold:
-            self.release.set()
-        self.fail_when = fail_when
-        self.inner = runtime.batcher.run_batch
-        runtime.batcher.run_batch = self
-
-    def __call__(self, payloads):
-        self.sizes.append(len(payloads))
-        self.entered.set()
-        assert self.release.wait(30), "the test never released the model"
-        try:
-            if self.fail_when is not None and self.fail_when(payloads):
-                raise RuntimeError("injected session failure")
-            return self.inner(payloads)
-        finally:
-            self.ran.set()
 
 
 def submit_many(pool, client, png, n: int, **fields) -> list:
@@ -54,7 +27,7 @@ def test_full_budget_gives_503_with_retry_after(make_client, orientation_png):
     service rate has been measured."""
     with make_client(queue_size=2, max_batch=1, workers=1, retry_after_s=3) as c:
         runtime = c.app.state.runtime
-        model = Gate(runtime, hold=True)  # the first request stays in the model
+        model = ModelGate.around(runtime, hold=True)  # the first request stays in the model
         with ThreadPoolExecutor(8) as pool:
             try:
                 futures = submit_many(pool, c, orientation_png, 8, strands=10, format="data")
@@ -92,7 +65,7 @@ def test_deadline_gives_504(make_client, orientation_png):
     """A model call that outlasts the deadline: the answer is the 504, given while the
     model is still held (answered at the deadline, not after the model call)."""
     with make_client(request_timeout_s=0.3) as c:
-        model = Gate(c.app.state.runtime, hold=True)
+        model = ModelGate.around(c.app.state.runtime, hold=True)
         try:
             r = c.post("/reconstruct", **upload(orientation_png, strands=10))
             assert not model.ran.is_set()
@@ -114,8 +87,9 @@ def test_failing_batch_fails_its_callers_only(make_client, orientation_png):
                 return True
             return False
 
-        sizes = Gate(runtime, fail_when=fail_once).sizes
+        model = ModelGate.around(runtime, fail_when=fail_once)
         answers = post_many(c, orientation_png, 3, strands=10, format="data")
+        sizes = model.sizes
         failed = [r for r in answers if r.status_code == 500]
         # the first batch fails, every caller in it; the callers in the later ones get 200
         assert len(failed) == sizes[0], ([r.status_code for r in answers], sizes)
@@ -141,7 +115,7 @@ def test_concurrent_requests_share_a_batch(make_client, orientation_png):
         batcher = c.app.state.runtime.batcher
         before = c.get("/metrics").text  # the load-time warm-up batches are counted too
         count0, sum0 = (metric(before, f"hairnet_batch_size_{k}") for k in ("count", "sum"))
-        model = Gate(c.app.state.runtime, hold=True)
+        model = ModelGate.around(c.app.state.runtime, hold=True)
         with ThreadPoolExecutor(6) as pool:
             try:
                 futures = submit_many(pool, c, orientation_png, 6, strands=20, format="data")

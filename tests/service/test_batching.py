@@ -8,33 +8,22 @@ import time
 
 import pytest
 
-from service.inference.batching import Batcher
+from service.inference.batching import Batcher, Silent
 from service.inference.job_errors import BatchFailed, DeadlineExceeded, QueueFull, ShuttingDown
+from tests.model_gate import ModelGate
 
 
-class Recorder:
-    """run_batch that records its batches; failure on a poison payload.
+def times_ten(payloads: list) -> list:
+    """The model of these tests: every payload times ten."""
+    return [p * 10 for p in payloads]
 
-    started is set when a batch is in the model; with hold=True the first batch then waits
-    for `release` (set it to let it finish), so a test orders events without sleeping.
-    """
 
-    def __init__(self, poison: object = None, hold: bool = False):
-        self.batches: list[list] = []
-        self.poison = poison
-        self.threads: set[str] = set()
-        self.started, self.release = threading.Event(), threading.Event()
-        if not hold:
-            self.release.set()
-
-    def __call__(self, payloads: list) -> list:
-        self.threads.add(threading.current_thread().name)
-        self.batches.append(list(payloads))
-        self.started.set()
-        assert self.release.wait(10), "the test never released the batch"
-        if self.poison is not None and self.poison in payloads:
-            raise RuntimeError("poisoned batch")
-        return [p * 10 for p in payloads]
+def recorder(hold: bool = False, poison: object = None) -> ModelGate:
+    """A recording model; with hold=True every batch waits for `release`; a batch holding
+    `poison` fails."""
+    return ModelGate(
+        times_ten, hold=hold, fail_when=None if poison is None else lambda ps: poison in ps
+    )
 
 
 def run(coro):
@@ -45,9 +34,9 @@ def later(seconds: float = 5.0) -> float:
     return time.monotonic() + seconds
 
 
-async def in_model(rec: Recorder) -> None:
+async def in_model(rec: ModelGate) -> None:
     """Until a batch of `rec` is in the model."""
-    assert await asyncio.to_thread(rec.started.wait, 10), "no batch reached the model"
+    assert await asyncio.to_thread(rec.entered.wait, 10), "no batch reached the model"
 
 
 async def until(condition, what: str, timeout: float = 10.0) -> None:
@@ -59,7 +48,7 @@ async def until(condition, what: str, timeout: float = 10.0) -> None:
 
 
 def test_results_reach_their_callers_in_batches():
-    rec = Recorder()
+    rec = recorder()
 
     async def main():
         b = Batcher(rec, max_batch=4, max_wait=0.05, queue_size=100)
@@ -79,14 +68,14 @@ def test_a_lone_job_waits_for_company_while_every_worker_is_busy():
     """With its one worker busy gathering, the batcher holds a lone job for company: a job
     enqueued after the first was taken joins its batch. max_wait is 60 s and the batch is
     full at two, so no timer decides it: had the first run alone, the batches would differ."""
-    rec = Recorder()
+    rec = recorder()
 
     async def main():
         b = Batcher(rec, max_batch=2, max_wait=60, queue_size=10)
         await b.start()
         (first,) = b.enqueue([1], later(90))
         await until(lambda: b.depth == 0, "the consumer took job 1")
-        assert not rec.started.is_set()  # taken, and waiting for company
+        assert not rec.entered.is_set()  # taken, and waiting for company
         (second,) = b.enqueue([2], later(90))
         results = await asyncio.wait_for(asyncio.gather(first, second), 10)
         await b.close()
@@ -99,18 +88,12 @@ def test_a_lone_job_waits_for_company_while_every_worker_is_busy():
 def test_max_wait_bounds_the_latency_of_a_lone_job():
     """A lone job waits at most max_wait for company, then runs alone; were it never to
     run, the 10 s timeout fails the test. How long it waited is printed, not asserted."""
-    rec = Recorder()
+    rec = recorder()
     waits = []
 
-    class Observer:
-        def queue_depth(self, depth):
-            pass
-
+    class Observer(Silent):
         def queue_wait(self, seconds):
             waits.append(seconds)
-
-        def batch(self, size, seconds):
-            pass
 
         def dropped(self, reason):
             raise AssertionError(f"job dropped: {reason}")
@@ -132,11 +115,11 @@ def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
     """With a second worker free, waiting for company gains nothing; once both are busy,
     jobs gather into batches again. Ordered by events: the model holds every batch until
     the test has queued what it wants behind it; max_wait 60 s, so no timer decides."""
-    rec = Recorder(hold=True)
+    rec = recorder(hold=True)
 
     async def main():
         # max_wait 60 s: had the lone job waited for company, the 10 s timeout would fail
-        lonely = Batcher(Recorder(), max_batch=8, max_wait=60, queue_size=50, workers=2)
+        lonely = Batcher(recorder(), max_batch=8, max_wait=60, queue_size=50, workers=2)
         await lonely.start()
         lone = await asyncio.wait_for(lonely.submit(1, later(90)), 10)
         await lonely.close()
@@ -168,7 +151,7 @@ def test_a_lone_job_does_not_wait_while_another_worker_is_idle():
 
 
 def test_no_batching_runs_singles():
-    rec = Recorder()
+    rec = recorder()
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=50)
@@ -181,7 +164,7 @@ def test_no_batching_runs_singles():
 
 
 def test_failure_fails_that_batch_only():
-    rec = Recorder(poison=3)
+    rec = recorder(poison=3)
 
     async def main():
         b = Batcher(rec, max_batch=4, max_wait=0.02, queue_size=50)
@@ -195,13 +178,13 @@ def test_failure_fails_that_batch_only():
 
     first, after = run(main())
     assert all(isinstance(r, BatchFailed) for r in first)
-    assert "poisoned batch" in str(first[0])
+    assert "injected model failure" in str(first[0])
     assert after == 70  # the next batch is fine
 
 
 def test_queue_full_is_refused_at_once():
     """enqueue is synchronous: a full queue refuses without waiting for room."""
-    rec = Recorder(hold=True)
+    rec = recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=2)
@@ -221,7 +204,7 @@ def test_queue_full_is_refused_at_once():
 
 
 def test_expired_jobs_are_dropped_before_model_time():
-    rec = Recorder(hold=True)
+    rec = recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=10)
@@ -240,7 +223,7 @@ def test_expired_jobs_are_dropped_before_model_time():
 
 
 def test_submit_raises_deadline_and_cancels_its_job():
-    rec = Recorder(hold=True)
+    rec = recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=1, max_wait=0.0, queue_size=10)
@@ -261,7 +244,7 @@ def test_submit_raises_deadline_and_cancels_its_job():
 def test_close_drains_accepted_jobs_and_refuses_new_ones(workers, max_wait):
     """close() refuses new jobs at once and waits for the accepted ones: it is still
     waiting while a batch is held in the model, and every accepted job gets its result."""
-    rec = Recorder(hold=True)
+    rec = recorder(hold=True)
 
     async def main():
         b = Batcher(rec, max_batch=2, max_wait=max_wait, queue_size=10, workers=workers)
@@ -285,7 +268,7 @@ def test_close_drains_accepted_jobs_and_refuses_new_ones(workers, max_wait):
 def test_several_workers_run_batches_in_parallel():
     """Four single batches meet at a barrier inside the model: only possible when all four
     run at once (in a row, the first would wait there until the barrier's timeout)."""
-    rec = Recorder()
+    rec = recorder()
     barrier = threading.Barrier(4, timeout=10)
 
     def run_batch(payloads):

@@ -56,6 +56,8 @@ def test_data_files_become_shards(tmp_path, long_straight):
     out = tmp_path / "shards"
     n = convert_folder(src, out, views=1, mirrored=True)
     assert n == 2
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["generator_version"] == "real" and meta["recipe"]["mirrored"] is True
     s = next(iter_shards(out))
     assert s["offsets"].shape == (2, 32, 32, 100, 3)
     assert s["classes"][0] == s["classes"][1] == long_straight.class_id

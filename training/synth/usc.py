@@ -26,9 +26,12 @@ from hairnet.strands import resample
 from .augment import mirror
 from .dataset import render_sample, scalp_hash, write_shard
 from .grow import Hairstyle, finish
-from .styles import CLASSES, GENERATOR, LENGTH_RANGES, LENGTHS, class_index
+from .styles import CLASSES, LENGTH_RANGES, LENGTHS, class_index
 
 CURLY_RATIO = 1.15  # arc length / chord length (root to tip) above which a model is curly
+
+
+REAL = "real"  # the shards' generator_version: real hair models, not a generator's
 
 
 def classify(strands: np.ndarray) -> int:
@@ -113,7 +116,8 @@ def convert_folder(
             "shard_size": shard_size,
             "mirrored": mirrored,
         },
-        "generator_version": str(GENERATOR),  # its renderer: the strands are real
+        # no generator made these strands (the renderer is the generator's own, unversioned)
+        "generator_version": REAL,
         "classes": list(CLASSES),
         "scalp_hash": scalp_hash(),
         "format": "docs/ARCHITECTURE.md#dataset-shards",
