@@ -69,6 +69,7 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 2 \
 	    --photo-fraction 1 --out data/test-v2-photo
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 3 --out data/test-v3
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 4 --out data/test-v4
 	$(PY) -m training.synth --count 10000 --views 4 --seed $(SEED) --generator $(GENERATOR) \
 	    --out $(TRAIN_DATA)
 
@@ -111,17 +112,22 @@ evaluate: setup-dev
 	if [ -d data/test-v3 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
 	    --data data/test-v3 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
 	    --out runs/eval/v3; fi
+	if [ -d data/test-v4 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
+	    --data data/test-v4 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
+	    --out runs/eval/v4; fi
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
 	    --train-data $(TRAIN_DATA) --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
 	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
 	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1") \
-	    $(if $(wildcard runs/eval/v3),--extra-eval "$(V3_HEADING)=runs/eval/v3")
+	    $(if $(wildcard runs/eval/v3),--extra-eval "$(V3_HEADING)=runs/eval/v3") \
+	    $(if $(wildcard runs/eval/v4),--extra-eval "$(V4_HEADING)=runs/eval/v4")
 PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \
     views, directions from the service's estimator on shaded renders)
 V1_HEADING := Generator v1's test split (data/test-v1, for continuity)
 V3_HEADING := Generator v3's test split (data/test-v3: more long hair in front of the body)
+V4_HEADING := Generator v4's test split (data/test-v4: front hair laid on the chest)
 
 bench: setup-dev
 	$(PY) -m bench.synth

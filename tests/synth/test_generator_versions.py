@@ -10,12 +10,25 @@ import json
 import numpy as np
 import pytest
 
+from hairnet.bust import Bust
+from hairnet.scalp import grid_scalp
 from training.synth.dataset import TEST_SEED, Recipe, write_dataset
-from training.synth.styles import DRAPE_BEHIND, DRAPE_SHOULDER, DRAPES_BY_GENERATOR, random_style
+from training.synth.grow import generate
+from training.synth.stats import hairstyle_stats
+from training.synth.styles import (
+    DRAPE_BEHIND,
+    DRAPE_FRONT,
+    DRAPE_SHOULDER,
+    DRAPES_BY_GENERATOR,
+    Style,
+    random_style,
+)
 
 # sha256 of the first 40 styles of the fixed test split as generator 2 drew them when its
 # splits were made (data/test-v2): a change that alters them breaks every v2 comparison
 V2_TEST_STYLES = "a2e87148c349b207"
+# Style fields added since, with the values that grow generator 2's hairstyles as they were
+LATER_FIELDS = {"drape_forward": 0.2, "drape_comb_back": 1.0}
 
 
 def styles_hash(generator: int) -> str:
@@ -23,6 +36,8 @@ def styles_hash(generator: int) -> str:
         random_style(np.random.default_rng([TEST_SEED, i]), generator=generator).as_dict()
         for i in range(40)
     ]
+    for style in styles:
+        assert {name: style.pop(name) for name in LATER_FIELDS} == LATER_FIELDS
     return hashlib.sha256(json.dumps(styles, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -70,3 +85,32 @@ def test_every_version_has_probabilities():
     for drapes in DRAPES_BY_GENERATOR.values():
         for p in (drapes.centre, drapes.side, drapes.combed_back):
             assert len(p) == 4 and sum(p) == pytest.approx(1.0)
+
+
+def test_generator_4_changes_only_how_front_hair_falls():
+    changed = set()
+    for i in range(300):
+        a = random_style(np.random.default_rng([7, i]), generator=3)
+        b = random_style(np.random.default_rng([7, i]), generator=4)
+        changed |= {
+            f.name for f in dataclasses.fields(a) if getattr(a, f.name) != getattr(b, f.name)
+        }
+    assert changed == {"drape_forward", "drape_comb_back"}
+
+
+def test_generator_4_lays_front_hair_on_the_chest():
+    """The same forward-draping hairstyles, grown as v3 and v4 would: v4's side hair leaves
+    the head less backward, so more of its tips hang in front of the body below the chin."""
+    bust, roots = Bust(), grid_scalp().roots
+
+    def tips_in_front(style: Style) -> int:
+        hair = generate(style, np.random.default_rng(0), bust, dense=10)
+        return hairstyle_stats(hair.grid - roots[:, :, None, :], roots, bust).front
+
+    v3 = v4 = 0
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        style = dataclasses.replace(random_style(rng, 8, 4), drape=DRAPE_FRONT)  # XL straight
+        v4 += tips_in_front(style)
+        v3 += tips_in_front(dataclasses.replace(style, drape_forward=0.2, drape_comb_back=1.0))
+    assert v4 > 1.5 * v3

@@ -41,8 +41,10 @@ def test_long_straight_hair_at_the_sides_runs_vertically(long_straight, bust):
 def test_points_behind_the_head_are_invisible_from_the_front(long_straight, bust):
     r = render(long_straight, View(), bust, noise_deg=0)
     grid = long_straight.grid
-    # points well behind the head (z < −0.12) at head height cannot be seen from the front
-    behind = (grid[..., 2] < -0.12) & (grid[..., 1] > 1.7) & long_straight.mask[:, :, None]
+    # points well behind the head (z < −0.12) at head height and within its width cannot be
+    # seen from the front (beside it, hair that stands out can)
+    behind = (grid[..., 2] < -0.12) & (grid[..., 1] > 1.7) & (np.abs(grid[..., 0]) < 0.08)
+    behind &= long_straight.mask[:, :, None]
     assert behind.sum() > 50
     assert not r.visible[behind].any()
     front = (grid[..., 2] > 0.09) & long_straight.mask[:, :, None]

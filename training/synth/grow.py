@@ -107,13 +107,14 @@ def _tucked(style: Style, roots: np.ndarray) -> np.ndarray:
     return (np.abs(roots[:, 0]) > 0.045) & (roots[:, 1] < 1.80) & (roots[:, 2] > -0.05)
 
 
-def _comb(style: Style, roots, normals, uv, bang, tucked) -> np.ndarray:
-    """(n, 3) unit combing directions, tangent to the scalp at each root."""
+def _comb(style: Style, roots, normals, uv, bang, tucked, in_front) -> np.ndarray:
+    """(n, 3) unit combing directions, tangent to the scalp at each root; the strands that
+    fall in front keep `drape_comb_back` of the backward combing."""
     side = np.tanh((roots[:, 0] - style.part_x) / 0.008) * style.part_strength
     front = np.clip((uv[:, 1] - 0.6) / 0.4, 0, 1)
     c = (
         style.comb_side * side[:, None] * EX
-        - style.comb_back * EZ
+        - style.comb_back * np.where(in_front, style.drape_comb_back, 1.0)[:, None] * EZ
         + style.comb_forward * front[:, None] * EZ
         - 0.3 * EY
     )
@@ -127,11 +128,10 @@ def _comb(style: Style, roots, normals, uv, bang, tucked) -> np.ndarray:
     return _normalize(c + 1e-6 * (-EZ))
 
 
-def _gravity(style: Style, roots: np.ndarray, tucked: np.ndarray, rng) -> np.ndarray:
-    """(n, 3) unit directions a strand falls toward once gravity wins.
+def _falls_in_front(style: Style, roots: np.ndarray, tucked: np.ndarray, rng) -> np.ndarray:
+    """(n,) bool: the strands that fall in front of the shoulders onto the chest.
 
-    Hair that drapes in front falls down and forward over the shoulders onto the chest;
-    the split between front and back runs along a line of root z (`drape_split`) at the
+    The split between front and back runs along a line of root z (`drape_split`) at the
     sides of the head, so neighbouring strands fall together, as real locks do.
     """
     n = len(roots)
@@ -147,9 +147,15 @@ def _gravity(style: Style, roots: np.ndarray, tucked: np.ndarray, rng) -> np.nda
         front = roots[:, 1] > 1.70 + 0.02 * rng.uniform(size=n)
     else:
         front = np.zeros(n, bool)
-    front &= ~tucked
-    # forward just enough to clear the shoulder; the torso's push-out lays it on the chest
-    z = np.where(front, 0.2, -0.25)[:, None] * EZ
+    return front & ~tucked
+
+
+def _gravity(style: Style, roots: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """(n, 3) unit directions a strand falls toward once gravity wins: down, and forward
+    over the shoulders (`drape_forward`) for the strands that fall in front."""
+    side = np.where(roots[:, 0] >= 0, 1, -1)
+    # forward enough to clear the shoulder; the torso's push-out lays it on the chest
+    z = np.where(front, style.drape_forward, -0.25)[:, None] * EZ
     out = side[:, None] * 0.05 * EX
     if style.drape == DRAPE_SHOULDER:
         out = np.where(front[:, None], style.drape_side * 0.4 * EX, out)
@@ -174,8 +180,9 @@ def grow(
     bang = style.bangs & (uv[:, 1] > 0.8) & (np.abs(roots[:, 0]) < 0.06)
     tucked = _tucked(style, roots)
     length = _lengths(style, roots, uv, bang, rng)
-    comb = _comb(style, roots, normals, uv, bang, tucked)
-    fall = _gravity(style, roots, tucked, rng)
+    front = _falls_in_front(style, roots, tucked, rng)
+    comb = _comb(style, roots, normals, uv, bang, tucked, front)
+    fall = _gravity(style, roots, front)
     jitter = _normalize(rng.normal(size=(n, 3))) * style.noise
     stiff = style.stiffness * rng.uniform(0.8, 1.2, n)
     margin = 0.0015 + style.volume * rng.uniform(0, 1, n) ** 0.7

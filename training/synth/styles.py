@@ -47,11 +47,15 @@ class Drapes:
     side: tuple[float, float, float, float]
     combed_back: tuple[float, float, float, float]
     split_z: tuple[float, float]
+    forward: tuple[float, float] = (0.2, 0.2)
+    comb_back: float = 1.0
 
 
 # Per generator version. v3: v2 left tips in front of the body below the chin about a
 # third as common as in a real collection (docs/TRAINING.md), so long hair falls behind
-# less often, and a forward drape takes more of the side hair. The tables are all a
+# less often, and a forward drape takes more of the side hair. v4: v3's forward-draping
+# strands still left the head combed backward and mostly hung behind the shoulders, so
+# they keep less of that combing and fall forward a little more. The tables are all a
 # version changes, so an older version's datasets are made again exactly (a test holds
 # v2's test split to its styles).
 DRAPES_BY_GENERATOR = {
@@ -59,8 +63,10 @@ DRAPES_BY_GENERATOR = {
               (-0.07, 0.02)),
     3: Drapes((0.25, 0.45, 0.20, 0.10), (0.20, 0.30, 0.35, 0.15), (0.50, 0.30, 0.10, 0.10),
               (-0.10, 0.02)),
+    4: Drapes((0.25, 0.45, 0.20, 0.10), (0.20, 0.30, 0.35, 0.15), (0.50, 0.30, 0.10, 0.10),
+              (-0.10, 0.02), forward=(0.2, 0.35), comb_back=0.3),
 }  # fmt: skip
-GENERATOR = 3  # the latest; `training.synth --generator` picks another
+GENERATOR = 4  # the latest; `training.synth --generator` picks another
 
 
 def class_index(length: str, curly: bool) -> int:
@@ -94,6 +100,8 @@ class Style:
     curl_kind : 0 straight, 1 waves (planar), 2 curls (helix)
     curl_radius, curl_period, curl_start : curl size, pitch, and unwound length at the root
     noise : per-strand direction randomness
+    drape_forward : forward pull on the strands that fall in front (gravity's z, y is −1)
+    drape_comb_back : share of the backward combing that those strands keep
     """
 
     class_id: int
@@ -124,6 +132,8 @@ class Style:
     curl_period: float
     curl_start: float
     noise: float
+    drape_forward: float = 0.2
+    drape_comb_back: float = 1.0
 
     @property
     def name(self) -> str:
@@ -235,4 +245,7 @@ def random_style(
         curl_period=float(period),
         curl_start=float(u(0.01, 0.06) if max_length > 0.05 else 0.005),
         noise=float(u(0.02, 0.12)),
+        # drawn last, and only when it is a range: older versions' streams stay as they were
+        drape_forward=float(u(*drapes.forward) if np.ptp(drapes.forward) else drapes.forward[0]),
+        drape_comb_back=drapes.comb_back,
     )
