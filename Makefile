@@ -77,9 +77,10 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # fresh hairstyles once the network fits the last set's much better than unseen ones
 # (docs/TRAINING.md), or when a new machine has to make a set anyway; data/train-v2 is seed 2
 # of generator 2 (chunks 2–6), data/train-v2-s3 seed 3 (chunk 7, 1.6.0), data/train-v3-s4
-# seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9).
-SEED ?= 5
-GENERATOR ?= 3
+# seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9, 1.8.0),
+# data/train-v4-s6 seed 6 of generator 4 (the next chunk).
+SEED ?= 6
+GENERATOR ?= 4
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 
 montage: setup-dev
