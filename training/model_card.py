@@ -28,8 +28,11 @@ HARDWARE = "2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch CPU, shared with othe
 def data_source(meta: dict) -> str:
     """A shard folder's source as the card names it: the generator's version, or real
     hair models (`training.synth.usc`, generator_version "real")."""
-    version = str(meta.get("generator_version"))
-    return f"generator v{version}" if version.isdigit() else "real hair models (training.synth.usc)"
+    version = meta.get("generator_version")
+    # the literal of training.synth.usc.REAL: importing it would load the renderer
+    if version == "real":
+        return "real hair models (training.synth.usc)"
+    return f"generator v{version}"
 
 
 def card(

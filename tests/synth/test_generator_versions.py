@@ -112,5 +112,5 @@ def test_generator_4_lays_front_hair_on_the_chest():
     for _ in range(6):
         style = dataclasses.replace(random_style(rng, 8, 4), drape=DRAPE_FRONT)  # XL straight
         v4 += tips_in_front(style)
-        v3 += tips_in_front(dataclasses.replace(style, drape_forward=0.2, drape_comb_back=1.0))
+        v3 += tips_in_front(dataclasses.replace(style, **LATER_FIELDS))  # v2 and v3's values
     assert v4 > 1.5 * v3
