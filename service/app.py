@@ -6,6 +6,7 @@ SIGTERM, settings from `HAIRNET_*`), or `uvicorn service.app:app`.
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 from contextlib import asynccontextmanager
@@ -37,9 +38,15 @@ async def lifespan(app: FastAPI):
     except ModelLoadError as e:
         log.critical("cannot start: %s", e)
         raise
+    # What is loaded now (modules, compiled kernels, sessions) lives as long as the app:
+    # out of the collector's sight, a full collection no longer walks it with every
+    # thread stopped (30–60 ms stalls of the event loop in a burst: docs/BENCHMARKS.md).
+    gc.collect()
+    gc.freeze()
     try:
         yield
     finally:
+        gc.unfreeze()  # an app stopped in a longer-lived process (the tests) is collectable
         runtime = app.state.runtime
         if runtime is not None:
             await runtime.stop()

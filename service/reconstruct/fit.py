@@ -5,9 +5,11 @@ change it computes). Given the SPEC §5 input (direction field φ and hair/body 
 the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in `outline`;
 `reprojection` draws and scores the result):
 
-1. **Guides.** Grids up to 48×48 cells fit every strand; denser grids fit one guide per
-   cell of a 32×32 grid over the scalp's (u, v) (the strand nearest the cell's centre)
-   and pass the change on to the others by the bilinear map that upsamples the features.
+1. **Guides.** Grids up to `direct_side` (48) cells a side fit every strand; denser grids
+   fit one guide per cell of a `guide_side` (32) grid over the scalp's (u, v) (the strand
+   nearest the cell's centre) and pass the change on to the others by the bilinear map
+   that upsamples the features (16 is twice as fast and follows the field less:
+   docs/BENCHMARKS.md).
    The guides are smoothed along their length first, as refinement will smooth them
    (the raw network steps are noisy; their summed 2D lengths would overshoot).
 2. **The top layer.** The guides are projected with the SPEC camera and rasterised into
@@ -63,7 +65,7 @@ import numpy as np
 from hairnet import orientation
 from hairnet.bust import Bust
 from hairnet.camera import IMAGE_SIZE, View
-from hairnet.model_folder import GRID, POINTS
+from hairnet.model_folder import POINTS
 from hairnet.strands import smooth
 
 from . import blend_kernels as bk
@@ -71,8 +73,6 @@ from .density import cell_uv, nearest_per_cell
 from .fit_params import FitParams
 from .outline import to_outline
 from .tracing import trace
-
-GUIDE_SIDE = GRID  # guide cells per side on dense grids: the network's own resolution
 
 
 @dataclass(frozen=True)
@@ -115,7 +115,7 @@ def plan_guides(height: int, width: int, cells: np.ndarray, params: FitParams) -
         table = np.full((height, width), -1, np.int64)
         table.flat[cells] = np.arange(n)
         return Guides(np.arange(n), table, cells.copy(), col.astype(float), row.astype(float))
-    g = GUIDE_SIDE
+    g = params.guide_side
     first, flat, gx, gy = nearest_per_cell(*cell_uv(cells, height, width), g)
     table = np.full((g, g), -1, np.int64)
     table.flat[flat[first]] = np.arange(len(first))

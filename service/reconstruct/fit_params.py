@@ -33,3 +33,4 @@ class FitParams:
     blend_sigma: float = 1.0
     blend_radius: int = 2
     direct_side: int = 48
+    guide_side: int = 32  # guide cells per side on denser grids: the network's resolution

@@ -1,8 +1,10 @@
 """Through the app: queue full → 503 + Retry-After, deadline → 504, a failing batch → 500
-for that batch only, draining → 503, batching of concurrent requests."""
+for that batch only, draining → 503, batching of concurrent requests, and what the app
+loaded kept out of full collections."""
 
 from __future__ import annotations
 
+import gc
 from concurrent.futures import ThreadPoolExecutor
 
 from service.schemas import Readiness
@@ -164,3 +166,12 @@ def test_not_ready_gives_503(make_client):
             assert validated(c.get("/readyz"), Readiness, 503)["status"] == "loading"
         finally:
             runtime.ready = True
+
+
+def test_what_the_app_loaded_is_kept_out_of_full_collections(make_client):
+    # a full collection walking the loaded modules and sessions stalled the event loop
+    # 30–70 ms in a burst; frozen while the app runs, given back when it stops
+    gc.unfreeze()
+    with make_client():
+        assert gc.get_freeze_count() > 10_000
+    assert gc.get_freeze_count() == 0

@@ -164,6 +164,8 @@ def test_dense_grid_uses_guides_and_moves_everything_near_them(hair):
     params = fit.FitParams(push_max=0.0)  # the flow alone: the outline bends strands too
     plan = fit.plan_guides(96, 96, dcells, params)
     assert 800 < len(plan.strands) < 1024
+    coarse = fit.plan_guides(96, 96, dcells, fit.FitParams(guide_side=16))
+    assert 200 < len(coarse.strands) < 256 and coarse.table.shape == (16, 16)
     out = fit.fit_strands(dstrands, 96, 96, dcells, image, VIEW, BUST, params)
     before = rp.reprojection(dstrands, image, VIEW, BUST)["orientation_deg"]
     assert rp.reprojection(out, image, VIEW, BUST)["orientation_deg"] < before - 5
