@@ -78,16 +78,19 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # (docs/TRAINING.md), or when a new machine has to make a set anyway; data/train-v2 is seed 2
 # of generator 2 (chunks 2–6), data/train-v2-s3 seed 3 (chunk 7, 1.6.0), data/train-v3-s4
 # seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9, 1.8.0),
-# data/train-v4-s6 seed 6 of generator 4 (the next chunk).
-SEED ?= 6
+# data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), seed 7 of generator 4
+# (the next chunk: docs/TRAINING.md).
+SEED ?= 7
 GENERATOR ?= 4
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
+# the weights a chunk starts from: an exported model folder (its lineage goes on)
+INIT ?= models/hairnet-v1
 
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
-	$(PY) -m training.train --config configs/cpu-half.json --init models/hairnet-v1 \
+	$(PY) -m training.train --config configs/cpu-half.json --init $(INIT) \
 	    --data_dir $(TRAIN_DATA) \
 	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
