@@ -40,7 +40,7 @@ async def lifespan(app: FastAPI):
         raise
     # What is loaded now (modules, compiled kernels, sessions) lives as long as the app:
     # out of the collector's sight, a full collection no longer walks it with every
-    # thread stopped (30–60 ms stalls of the event loop in a burst: docs/BENCHMARKS.md).
+    # thread stopped, the event loop's too (the stalls it made: docs/BENCHMARKS.md).
     gc.collect()
     gc.freeze()
     try:

@@ -8,7 +8,7 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
 1. **Guides.** Grids up to `direct_side` (48) cells a side fit every strand; denser grids
    fit one guide per cell of a `guide_side` (32) grid over the scalp's (u, v) (the strand
    nearest the cell's centre) and pass the change on to the others by the bilinear map
-   that upsamples the features (16 is twice as fast and follows the field less:
+   that upsamples the features (fewer guides cost less and follow the field less:
    docs/BENCHMARKS.md).
    The guides are smoothed along their length first, as refinement will smooth them
    (the raw network steps are noisy; their summed 2D lengths would overshoot).

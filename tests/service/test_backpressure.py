@@ -170,7 +170,7 @@ def test_not_ready_gives_503(make_client):
 
 def test_what_the_app_loaded_is_kept_out_of_full_collections(make_client):
     # a full collection walking the loaded modules and sessions stalled the event loop
-    # 30–70 ms in a burst; frozen while the app runs, given back when it stops
+    # in bursts (docs/BENCHMARKS.md); frozen while the app runs, given back when it stops
     gc.unfreeze()
     with make_client():
         assert gc.get_freeze_count() > 10_000
