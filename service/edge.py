@@ -17,7 +17,12 @@ adds, per connection:
   ticket goes to the app in the scope's state) or, with the budget full, answered the 503
   the middleware would give, and the connection closed without reading the body. A
   pipelined request (one behind an unfinished answer) is left to the middleware, so a
-  ticket is never held by a request whose app may not run.
+  ticket is never held by a request whose app may not run;
+- one app start per turn of the event loop (`TurnStarts`): an admitted request's app runs
+  the middleware, routing and form parsing on the loop before its first wait, and 66 of
+  them started in one turn kept the heads that came in behind them unread for tens of
+  milliseconds (docs/BENCHMARKS.md, the bursts); started one a turn, the loop reads and
+  refuses what has arrived between two starts.
 
 uvicorn's own knobs set from the settings: `timeout_keep_alive` (`HAIRNET_KEEP_ALIVE_S`),
 `limit_concurrency` (`HAIRNET_MAX_CONNECTIONS`; beyond it uvicorn answers 503 itself),
@@ -28,9 +33,13 @@ uvicorn close the connection after it instead of reading the rest.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import urllib.parse
+import weakref
+from collections import deque
 from collections.abc import Callable
+from functools import partial
 
 from .settings import Settings
 
@@ -56,6 +65,41 @@ def _error(status: int, code: str, message: str) -> bytes:
             body,
         ]
     )
+
+
+class TurnStarts:
+    """Callables run one per turn of `loop`, in the order given: each turn polls the
+    sockets once, so what arrived meanwhile is read between two of them."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop = loop
+        self.waiting: deque[Callable[[], None]] = deque()
+        self.scheduled = False
+
+    def add(self, start: Callable[[], None]) -> None:
+        self.waiting.append(start)
+        if not self.scheduled:
+            self.scheduled = True
+            self.loop.call_soon(self._turn)
+
+    def _turn(self) -> None:
+        start = self.waiting.popleft()
+        try:
+            start()
+        finally:
+            if self.waiting:  # a callback added now runs after the next poll
+                self.loop.call_soon(self._turn)
+            else:
+                self.scheduled = False
+
+
+_turn_starts: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # loop → TurnStarts
+
+
+def turn_starts(loop: asyncio.AbstractEventLoop) -> TurnStarts:
+    if loop not in _turn_starts:
+        _turn_starts[loop] = TurnStarts(loop)
+    return _turn_starts[loop]
 
 
 if HttpToolsProtocol is not None:
@@ -193,6 +237,10 @@ if HttpToolsProtocol is not None:
                 )
                 or not (self.cycle is None or self.cycle.response_complete)
             )
+
+        def _start_asgi_task(self, cycle, app) -> None:
+            start = partial(HttpToolsProtocol._start_asgi_task, self, cycle, app)
+            turn_starts(self.loop).add(start)
 
         def on_body(self, body: bytes) -> None:
             if not self._answered_at_head:

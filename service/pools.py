@@ -21,6 +21,7 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 from .cores import cpu_cores
 from .settings import Settings
@@ -66,6 +67,14 @@ class Pools:
             refine=pool(cores, "refine") if cores > 1 else None,
             refine_threads=cores,
         )
+
+    async def run(self, fn, *args, **kwargs):
+        """`fn(*args, **kwargs)` on a stage thread: what loads or first runs the models
+        runs here, so the threads onnxruntime and OpenCV start for them inherit the
+        pools' lower priority (a thread takes its creator's); started from the loop's
+        default threads they ran level with the loop (docs/BENCHMARKS.md, the bursts)."""
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self.stages, partial(fn, *args, **kwargs))
 
     @property
     def executors(self) -> list[ThreadPoolExecutor]:

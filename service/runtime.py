@@ -86,7 +86,7 @@ class Runtime:
         threadpool_limits(settings.blas_threads, user_api="blas")
         pools = Pools.start(settings)
         try:
-            model = await asyncio.to_thread(
+            model = await pools.run(
                 HairNetModel.load,
                 settings.model_dir,
                 settings.precision,
@@ -144,11 +144,12 @@ class Runtime:
         deadline = time.monotonic() + max(self.settings.request_timeout_s, 60.0)
         jobs = [StrandJob(image=image, grid=grid)] * min(2, self.settings.max_batch)
         await self.batcher.submit_many(jobs, deadline)
-        await asyncio.to_thread(self.model.warm_up)  # every session of both thread sets
-        await asyncio.to_thread(refine.warm_up)  # numba: compile, or load its cache
-        await asyncio.to_thread(fit.warm_up)
-        await asyncio.to_thread(view_estimate.warm_up, self.model.bust)  # silhouette bank
-        await asyncio.to_thread(self._load_preprocess_sessions)
+        run = self.pools.run if self.pools is not None else asyncio.to_thread
+        await run(self.model.warm_up)  # every session of both thread sets
+        await run(refine.warm_up)  # numba: compile, or load its cache
+        await run(fit.warm_up)
+        await run(view_estimate.warm_up, self.model.bust)  # silhouette bank
+        await run(self._load_preprocess_sessions)
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:

@@ -65,8 +65,9 @@ class Settings(AccessSettings):
         5,
         ge=0,
         le=19,
-        description="Nice steps the pool threads (stages, model workers, refinement) run "
-        "below the event loop, which admits, refuses and answers /healthz (0: the same).",
+        description="Nice steps the pool threads (stages, model workers, refinement) and the "
+        "threads onnxruntime and OpenCV start from them run below the event loop, which "
+        "admits, refuses and answers /healthz (0: the same).",
     )
 
     # ---------------------------------------------------------------- batching

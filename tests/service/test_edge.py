@@ -232,3 +232,30 @@ def read_answer_once(sock: socket.socket) -> bytes:
     sock.settimeout(15)
     data = sock.recv(65536)
     return data
+
+
+def test_app_starts_run_one_per_loop_turn_in_order():
+    """`edge.TurnStarts`: of three starts given at once, one runs per turn and what was
+    scheduled meanwhile runs between them; a start that raises does not stall the rest."""
+    import asyncio
+
+    from service.edge import TurnStarts
+
+    log: list[str] = []
+
+    def boom() -> None:
+        log.append("b")
+        raise RuntimeError("b fails")
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        loop.set_exception_handler(lambda loop, ctx: log.append("handled"))
+        starts = TurnStarts(loop)
+        for start in (lambda: log.append("a"), boom, lambda: log.append("c")):
+            starts.add(start)
+        loop.call_soon(lambda: log.append("next turn's work"))
+        for _ in range(5):
+            await asyncio.sleep(0)
+
+    asyncio.run(main())
+    assert log == ["a", "next turn's work", "b", "handled", "c"]

@@ -125,3 +125,35 @@ def test_pool_threads_run_stage_nice_steps_below_the_loop(make_settings, nice):
     finally:
         asyncio.run(pools.close(timeout=5))
     assert own_priority() == base  # the caller's own thread is untouched
+
+
+def test_threads_started_for_the_models_run_below_the_loop_too(make_settings):
+    """onnxruntime's and OpenCV's own threads take the priority of the thread that made
+    them: loading and warming up the models on a pool thread keeps them all below the
+    loop. Made from the loop's default threads, they ran level with it."""
+    import os
+
+    from service.metrics import Metrics
+    from service.runtime import Runtime
+
+    def nice_of(tid: int) -> int:
+        return os.getpriority(os.PRIO_PROCESS, tid)
+
+    def threads() -> set[int]:
+        return {int(t) for t in os.listdir("/proc/self/task")}
+
+    base = nice_of(threading.get_native_id())
+    before = threads()
+
+    async def main() -> dict[int, int]:
+        rt = await Runtime.start(make_settings(stage_nice=3, intra_op_threads=2), Metrics())
+        try:
+            return {tid: nice_of(tid) for tid in threads() - before}
+        finally:
+            await rt.stop()
+
+    started = asyncio.run(main())
+    pool_threads = 1  # at least: the model worker that ran the warm-up batch
+    assert len(started) > pool_threads
+    level = {tid: nice for tid, nice in started.items() if nice != min(base + 3, 19)}
+    assert not level, f"threads at the loop's priority: {level} (base {base})"
