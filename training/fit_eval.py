@@ -88,7 +88,7 @@ def fit_metrics(
             t0 = time.perf_counter()
             guides = refine.absolute(pos, roots, cells, plan.strands)
             c = fit.change(plan, guides, image, view, bust, fparams)
-            shift = (c.index, c.rows)
+            shift = c.as_shift()
             if timed:
                 fit_s.append(time.perf_counter() - t0)
         return refine.reconstruct(

@@ -48,7 +48,7 @@ def finish(
 ) -> np.ndarray:
     """Network output → final strands (n, 100, 3) float32 metres (paper §3.4), moved by
     the fitting stage's change first when one is given."""
-    shift = None if change is None else (change.index, change.rows)
+    shift = None if change is None else change.as_shift()
     pools = runtime.pools
     return reconstruct(
         out.positions,

@@ -1,5 +1,5 @@
-"""The compiled blending of the guides' changes into a grid and its sampling per strand
-(numba; `service.reconstruct.fit`, step 4)."""
+"""The compiled blending of the guides' changes into a grid, and the grid cells each
+strand samples (numba; `service.reconstruct.fit`, step 4)."""
 
 from __future__ import annotations
 
@@ -60,56 +60,49 @@ def blend_grid(delta, traced, table, sigma, radius, smooth, grid, has):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def sample_grid(gx, gy, own, grid, has, present, index, rows):
-    """Every strand's change from the guide grid: its own cell's when it is a guide, else
-    bilinear over the guide cells around it (weights of cells without a guide dropped
-    and the rest renormalised).
+def strand_weights(gx, gy, own, has, present, cells, weights):
+    """Which guide cells every strand's change comes from: its own cell when it is a
+    guide, else bilinear over the guide cells around it (weights of cells without a guide
+    dropped and the rest renormalised; cells with no change then left out).
 
     gx, gy : (n,) float64 guide-grid coordinates (cell centres at integers)
     own : (n,) int64 flat guide cell of a guide strand, or −1
-    grid, has : `blend_grid`'s; present : (H, W) bool, a guide in the cell
-    writes index : (n,) int64 row of `rows` holding the strand's change, −1 for none;
-        rows : (n, p, 3) float32 (the first rows used)
-    returns : rows used
+    has : `blend_grid`'s; present : (H, W) bool, a guide in the cell
+    writes cells : (n, 4) int64 flat cells, −1 where none; weights : (n, 4) float32
+    returns : strands that move (any cell)
     """
     h, w = has.shape
     n = gx.shape[0]
-    p = grid.shape[2]
-    used = 0
+    moved = 0
     for i in range(n):
-        index[i] = -1
+        for k in range(4):
+            cells[i, k] = -1
+            weights[i, k] = 0.0
         if own[i] >= 0:
-            y, x = own[i] // w, own[i] % w
-            if has[y, x]:
-                index[i] = used
-                for j in range(p):
-                    for d in range(3):
-                        rows[used, j, d] = grid[y, x, j, d]
-                used += 1
+            if has[own[i] // w, own[i] % w]:
+                cells[i, 0] = own[i]
+                weights[i, 0] = 1.0
+                moved += 1
             continue
         x0 = int(math.floor(gx[i]))
         y0 = int(math.floor(gy[i]))
         fx, fy = gx[i] - x0, gy[i] - y0
-        total, any_change = 0.0, False
+        total = 0.0
         for cy in range(2):
             for cx in range(2):
                 yy, xx = y0 + cy, x0 + cx
                 if 0 <= yy < h and 0 <= xx < w and present[yy, xx]:
                     total += (fx if cx else 1.0 - fx) * (fy if cy else 1.0 - fy)
-                    any_change |= has[yy, xx]
-        if not any_change or total <= 0.0:
+        if total <= 0.0:
             continue
-        index[i] = used
-        for j in range(p):
-            for d in range(3):
-                rows[used, j, d] = 0.0
+        k = 0
         for cy in range(2):
             for cx in range(2):
                 yy, xx = y0 + cy, x0 + cx
                 if 0 <= yy < h and 0 <= xx < w and present[yy, xx] and has[yy, xx]:
-                    wt = (fx if cx else 1.0 - fx) * (fy if cy else 1.0 - fy) / total
-                    for j in range(p):
-                        for d in range(3):
-                            rows[used, j, d] += wt * grid[yy, xx, j, d]
-        used += 1
-    return used
+                    cells[i, k] = yy * w + xx
+                    weights[i, k] = (fx if cx else 1.0 - fx) * (fy if cy else 1.0 - fy) / total
+                    k += 1
+        if k > 0:
+            moved += 1
+    return moved

@@ -94,16 +94,38 @@ class Guides:
 
 @dataclass
 class Change:
-    """The fitting's answer for n strands: strand i moves by rows[index[i]] (index −1: not
-    at all). rows : (k, p, 3) float32 metres; traced : guides re-traced."""
+    """The fitting's answer for n strands: strand i moves by the sum over k of
+    weights[i, k] · grid[cells[i, k]] (cells −1: no term; a strand with none stays).
 
-    index: np.ndarray
-    rows: np.ndarray
+    cells : (n, 4) int64 flat guide cells; weights : (n, 4) float32
+    grid : (G, p, 3) float32 metres, the change of each guide cell; traced : guides re-traced
+    (The guide grid and each strand's weights, not a row per strand: refinement sums
+    the terms as it reads each strand, and dense grids write no (n, p, 3) array for it.)
+    """
+
+    cells: np.ndarray
+    weights: np.ndarray
+    grid: np.ndarray
     traced: int
 
     @property
+    def moving(self) -> np.ndarray:
+        """(n,) bool: the strands that move."""
+        return (self.cells >= 0).any(axis=1)
+
+    @property
     def moved(self) -> int:
-        return int((self.index >= 0).sum())
+        return int(self.moving.sum())
+
+    def offsets(self, which: np.ndarray) -> np.ndarray:
+        """(m, p, 3) float32 metres: the change of the strands `which` ((m,) indices)."""
+        cells, weights = self.cells[which], self.weights[which]
+        terms = self.grid[np.maximum(cells, 0)] * np.where(cells >= 0, weights, 0)[..., None, None]
+        return terms.sum(axis=1, dtype=np.float32)
+
+    def as_shift(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cells, weights, grid): `refine.reconstruct`'s `shift`."""
+        return self.cells, self.weights, self.grid
 
 
 def plan_guides(height: int, width: int, cells: np.ndarray, params: FitParams) -> Guides:
@@ -163,7 +185,10 @@ def change(
     predicted : (m, p, 3) float32 metres, absolute, the guides' strands (plan.strands)
     """
     n, p = len(plan.own), predicted.shape[1]
-    none = Change(np.full(n, -1, np.int64), np.zeros((0, p, 3), np.float32), 0)
+    none = Change(
+        np.full((n, 4), -1, np.int64), np.zeros((n, 4), np.float32),
+        np.zeros((1, p, 3), np.float32), 0,
+    )  # fmt: skip
     if not (image[2] == orientation.LABEL_HAIR).any():
         return none
     base = smooth(predicted, params.smooth_sigma)  # the shape refinement will keep
@@ -176,16 +201,16 @@ def change(
         return none
     delta = np.where(traced[:, None, None], fitted - base, np.float32(0))
     h, w = plan.table.shape
-    grid = np.empty((h, w, p, 3), np.float32)
+    grid = np.zeros((h, w, p, 3), np.float32)  # cells without a change stay 0
     has = np.empty((h, w), np.bool_)
     bk.blend_grid(
         delta, traced, plan.table, params.blend_sigma, params.blend_radius,
         params.smooth_traced, grid, has,
     )  # fmt: skip
-    index = np.empty(n, np.int64)
-    rows = np.empty((n, p, 3), np.float32)
-    used = bk.sample_grid(plan.gx, plan.gy, plan.own, grid, has, plan.table >= 0, index, rows)
-    return Change(index, rows[:used], int(traced.sum()))
+    cells = np.empty((n, 4), np.int64)
+    weights = np.empty((n, 4), np.float32)
+    bk.strand_weights(plan.gx, plan.gy, plan.own, has, plan.table >= 0, cells, weights)
+    return Change(cells, weights, grid.reshape(h * w, p, 3), int(traced.sum()))
 
 
 def fit_strands(
@@ -209,8 +234,8 @@ def fit_strands(
     plan = guide_cache(height, width, np.asarray(cells, np.int64), params)
     c = change(plan, strands[plan.strands], image, view, bust, params)
     out = strands.copy()
-    moved = c.index >= 0
-    out[moved] += c.rows[c.index[moved]]
+    moving = np.flatnonzero(c.moving)
+    out[moving] += c.offsets(moving)
     return out
 
 

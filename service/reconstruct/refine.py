@@ -41,8 +41,9 @@ from . import refine_kernels as kernels
 ROUNDING_MARGIN = 2e-6
 MIN_STRANDS_PER_THREAD = 4096  # below this a second thread costs more than it saves
 
-_NO_SHIFT_INDEX = np.zeros(0, np.int64)
-_NO_SHIFT_ROWS = np.zeros((1, 1, 3), np.float32)
+_NO_SHIFT_CELLS = np.zeros((0, 4), np.int64)
+_NO_SHIFT_WEIGHTS = np.zeros((0, 4), np.float32)
+_NO_SHIFT_GRID = np.zeros((1, 1, 3), np.float32)
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def refine_with_radius(
     threads: int = 1,
     cells: np.ndarray | None = None,
     keep_radius: bool = True,
-    shift: tuple[np.ndarray, np.ndarray] | None = None,
+    shift: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     pool: Executor | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Network output → final strands, and the curl radius added at every point.
@@ -90,9 +91,10 @@ def refine_with_radius(
         of `pool` (the service's `Pools.refine`; None: a pool made for this call)
     cells : (n,) int, the column of each strand in the decoder layout
     keep_radius : False: radius comes back empty, (0, p) (`reconstruct` needs none)
-    shift : (index (n,) int64, rows (k, p, 3) float32 metres): strand i's absolute points
-        move by rows[index[i]] before refinement (index −1: not at all), the fitting
-        stage's change (`service.reconstruct.fit.Change`); None: no strand moves
+    shift : (cells (n, 4) int64, weights (n, 4) float32, grid (G, p, 3) float32 metres):
+        strand i's absolute points move by the sum over k of weights[i, k] ·
+        grid[cells[i, k]] before refinement (cells −1: no term), the fitting stage's
+        change (`service.reconstruct.fit.Change.as_shift`); None: no strand moves
     returns : strands (n, p, 3) float32 metres, SPEC frame, no point but the root inside
         the bust; radius (n, p) float32 metres (0 where no curl was added)
     """
@@ -117,20 +119,19 @@ def refine_with_radius(
     col = colliders(np.ascontiguousarray(bust.ellipsoids, np.float64))
     margin = params.push_out_margin + ROUNDING_MARGIN
     if shift is None:
-        shift_index, shift_rows = _NO_SHIFT_INDEX, _NO_SHIFT_ROWS
+        shift_cells, shift_weights, shift_grid = _NO_SHIFT_CELLS, _NO_SHIFT_WEIGHTS, _NO_SHIFT_GRID
     else:
-        shift_index = np.ascontiguousarray(shift[0], np.int64)
-        shift_rows = np.ascontiguousarray(shift[1], np.float32)
-        if len(shift_rows) == 0:
-            shift_index = _NO_SHIFT_INDEX
-        shift_rows = shift_rows if len(shift_rows) else np.zeros((1, p, 3), np.float32)
+        shift_cells = np.ascontiguousarray(shift[0], np.int64)
+        shift_weights = np.ascontiguousarray(shift[1], np.float32)
+        shift_grid = np.ascontiguousarray(shift[2], np.float32)
 
     def run(lo: int, hi: int) -> None:
         kernels.refine_strands(
             positions, curvatures, cells[lo:hi], roots[lo:hi], seeds[lo:hi], col, margin,
             smooth_w, blur_w, refine, params.curl_threshold, params.curl_period,
             params.curl_max_radius, out[lo:hi], radius[lo:hi],
-            shift_index[lo:hi] if len(shift_index) else shift_index, shift_rows,
+            shift_cells[lo:hi] if len(shift_cells) else shift_cells,
+            shift_weights[lo:hi] if len(shift_weights) else shift_weights, shift_grid,
         )  # fmt: skip
 
     parts = max(1, min(threads, n // MIN_STRANDS_PER_THREAD))

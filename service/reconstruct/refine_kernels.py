@@ -120,8 +120,9 @@ def refine_strands(
     max_radius,
     out,
     radius_out,
-    shift_index,
-    shift_rows,
+    shift_cells,
+    shift_weights,
+    shift_grid,
 ):
     """Network output → final strands, for every strand of the given arrays.
 
@@ -134,9 +135,10 @@ def refine_strands(
     refine : smooth and curl (else only absolute positions and push-out)
     writes out : (n, p, 3) float32 metres; radius_out : (n, p) float32 metres of curl, or
         pass a (0, p) array to skip it (12 MB of writes at 30K strands nobody reads)
-    shift_index : (n,) int64, the row of shift_rows ((k, p, 3) float32 metres) added to
-        strand i's absolute points before refinement (the fitting's change), −1 for none;
-        a (0,) array: no strand moves
+    shift_cells, shift_weights : (n, 4) int64 and float32, shift_grid : (G, p, 3) float32
+        metres: strand i's absolute points move by the sum over k of shift_weights[i, k] ·
+        shift_grid[shift_cells[i, k]] before refinement (the fitting's change; cells −1: no
+        term); (0, 4) arrays: no strand moves
     """
     n, p = cells.shape[0], curvatures.shape[0]
     keep_radius = radius_out.shape[0] > 0
@@ -175,11 +177,14 @@ def refine_strands(
                 x[d, r] = roots[i, d]  # the root is where the scalp table says
                 for j in range(1, p):
                     x[d, r + j] = roots[i, d] + pos_tile[3 * j + d, k]
-            if shift_index.shape[0] > 0 and shift_index[i] >= 0:
-                row_ = shift_index[i]
-                for d in range(3):
-                    for j in range(1, p):
-                        x[d, r + j] += shift_rows[row_, j, d]
+            if shift_cells.shape[0] > 0:
+                for q in range(4):
+                    cell = shift_cells[i, q]
+                    if cell >= 0:
+                        wt = shift_weights[i, q]
+                        for d in range(3):
+                            for j in range(1, p):
+                                x[d, r + j] += wt * shift_grid[cell, j, d]
             curled = False
             if refine:
                 smooth_rows(x, smooth_weights, y)

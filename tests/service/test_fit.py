@@ -122,7 +122,7 @@ def test_untouched_trace_keeps_the_prediction_point_for_point(hair):
     plan = fit.plan_guides(32, 32, cells, params)
     c = fit.change(plan, strands, image, VIEW, BUST, params)
     assert c.traced > 100
-    moved = c.rows[c.index[c.index >= 0]]
+    moved = c.offsets(np.flatnonzero(c.moving))
     assert np.abs(moved).max() < 1e-4
 
 
