@@ -78,9 +78,9 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # (docs/TRAINING.md), or when a new machine has to make a set anyway; data/train-v2 is seed 2
 # of generator 2 (chunks 2–6), data/train-v2-s3 seed 3 (chunk 7, 1.6.0), data/train-v3-s4
 # seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9, 1.8.0),
-# data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), seed 7 of generator 4
-# (the next chunk: docs/TRAINING.md).
-SEED ?= 7
+# data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), data/train-v4-s7 seed 7
+# (chunk 11, 1.9.0), seed 8 of generator 4 (the next chunk: docs/TRAINING.md).
+SEED ?= 8
 GENERATOR ?= 4
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 # the weights a chunk starts from: an exported model folder (its lineage goes on)
