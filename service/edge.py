@@ -19,10 +19,10 @@ adds, per connection:
   pipelined request (one behind an unfinished answer) is left to the middleware, so a
   ticket is never held by a request whose app may not run;
 - one app start per turn of the event loop (`TurnStarts`): an admitted request's app runs
-  the middleware, routing and form parsing on the loop before its first wait, and 66 of
-  them started in one turn kept the heads that came in behind them unread for tens of
-  milliseconds (docs/BENCHMARKS.md, the bursts); started one a turn, the loop reads and
-  refuses what has arrived between two starts.
+  the middleware, routing and form parsing on the loop before its first wait, and a
+  burst's admitted requests started in one turn kept the heads that came in behind them
+  unread (docs/BENCHMARKS.md, the bursts); started one a turn, the loop reads and refuses
+  what has arrived between two starts.
 
 uvicorn's own knobs set from the settings: `timeout_keep_alive` (`HAIRNET_KEEP_ALIVE_S`),
 `limit_concurrency` (`HAIRNET_MAX_CONNECTIONS`; beyond it uvicorn answers 503 itself),
