@@ -69,11 +69,9 @@ def strand_weights(gx, gy, own, has, present, cells, weights):
     own : (n,) int64 flat guide cell of a guide strand, or −1
     has : `blend_grid`'s; present : (H, W) bool, a guide in the cell
     writes cells : (n, 4) int64 flat cells, −1 where none; weights : (n, 4) float32
-    returns : strands that move (any cell)
     """
     h, w = has.shape
     n = gx.shape[0]
-    moved = 0
     for i in range(n):
         for k in range(4):
             cells[i, k] = -1
@@ -82,7 +80,6 @@ def strand_weights(gx, gy, own, has, present, cells, weights):
             if has[own[i] // w, own[i] % w]:
                 cells[i, 0] = own[i]
                 weights[i, 0] = 1.0
-                moved += 1
             continue
         x0 = int(math.floor(gx[i]))
         y0 = int(math.floor(gy[i]))
@@ -103,6 +100,3 @@ def strand_weights(gx, gy, own, has, present, cells, weights):
                     cells[i, k] = yy * w + xx
                     weights[i, k] = (fx if cx else 1.0 - fx) * (fy if cy else 1.0 - fy) / total
                     k += 1
-        if k > 0:
-            moved += 1
-    return moved

@@ -130,8 +130,7 @@ def refine_with_radius(
             positions, curvatures, cells[lo:hi], roots[lo:hi], seeds[lo:hi], col, margin,
             smooth_w, blur_w, refine, params.curl_threshold, params.curl_period,
             params.curl_max_radius, out[lo:hi], radius[lo:hi],
-            shift_cells[lo:hi] if len(shift_cells) else shift_cells,
-            shift_weights[lo:hi] if len(shift_weights) else shift_weights, shift_grid,
+            shift_cells[lo:hi], shift_weights[lo:hi], shift_grid,
         )  # fmt: skip
 
     parts = max(1, min(threads, n // MIN_STRANDS_PER_THREAD))
