@@ -31,6 +31,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .inference.job_errors import DeadlineExceeded
@@ -58,6 +59,8 @@ class Ticket:
     deadline: float
     _refs: int = 1
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    # called once, from the thread of the request's first stage (the edge's start gate)
+    on_stage: Callable[[], None] | None = field(default=None, repr=False)
 
     def remaining(self) -> float:
         return self.deadline - time.monotonic()
@@ -68,6 +71,12 @@ class Ticket:
             self.admission.count(stage, "expired")
             raise DeadlineExceeded()
         self.admission.count(stage, "admitted")
+
+    def stage_runs(self) -> None:
+        """A stage thread has begun this request's work (`on_stage`'s moment)."""
+        hook, self.on_stage = self.on_stage, None
+        if hook is not None:
+            hook()
 
     def expired(self, stage: str) -> None:
         self.admission.count(stage, "expired")

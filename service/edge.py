@@ -22,7 +22,13 @@ adds, per connection:
   the middleware, routing and form parsing on the loop before its first wait, and a
   burst's admitted requests started in one turn kept the heads that came in behind them
   unread (docs/BENCHMARKS.md, the bursts); started one a turn, the loop reads and refuses
-  what has arrived between two starts.
+  what has arrived between two starts;
+- admitted apps start as the stage threads take them (`TurnStarts.add_gated`): at most
+  `2 × cores` are between their start and their first stage thread at once. The others
+  wait with their bodies unread (uvicorn pauses reading past 64 KB), so a burst's loop
+  time goes to reading and refusing heads, not to parsing forms that would wait for a
+  thread anyway. An app that waits for its body (a slow upload, `Expect: 100-continue`)
+  gives its place up at that wait: the network, not the loop, holds it then.
 
 uvicorn's own knobs set from the settings: `timeout_keep_alive` (`HAIRNET_KEEP_ALIVE_S`),
 `limit_concurrency` (`HAIRNET_MAX_CONNECTIONS`; beyond it uvicorn answers 503 itself),
@@ -41,6 +47,7 @@ from collections import deque
 from collections.abc import Callable
 from functools import partial
 
+from .cores import cpu_cores
 from .settings import Settings
 
 try:  # the guard needs httptools; without it uvicorn's h11 with its size knob serves
@@ -68,37 +75,69 @@ def _error(status: int, code: str, message: str) -> bytes:
 
 
 class TurnStarts:
-    """Callables run one per turn of `loop`, in the order given: each turn polls the
-    sockets once, so what arrived meanwhile is read between two of them."""
+    """App starts, run one per turn of `loop` (each turn polls the sockets once, so what
+    arrived meanwhile is read between two of them).
 
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+    `add(start)` runs `start()` in order. `add_gated(start)` runs `start(release)` once
+    fewer than `max_starting` gated starts hold a place; `release()` (idempotent, on the
+    loop's thread) gives the place back. Plain starts go first: a /healthz never waits
+    behind admitted work.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, max_starting: int = 4) -> None:
         self.loop = loop
+        self.max_starting = max_starting
         self.waiting: deque[Callable[[], None]] = deque()
+        self.gated: deque[Callable[[Callable[[], None]], None]] = deque()
+        self.starting = 0  # gated starts holding a place
         self.scheduled = False
 
     def add(self, start: Callable[[], None]) -> None:
         self.waiting.append(start)
-        if not self.scheduled:
+        self._schedule()
+
+    def add_gated(self, start: Callable[[Callable[[], None]], None]) -> None:
+        self.gated.append(start)
+        self._schedule()
+
+    def _ready(self) -> bool:
+        return bool(self.waiting) or (bool(self.gated) and self.starting < self.max_starting)
+
+    def _schedule(self) -> None:
+        if not self.scheduled and self._ready():
             self.scheduled = True
             self.loop.call_soon(self._turn)
 
+    def _place(self) -> Callable[[], None]:
+        self.starting += 1
+        held = True
+
+        def release() -> None:
+            nonlocal held
+            if held:
+                held = False
+                self.starting -= 1
+                self._schedule()
+
+        return release
+
     def _turn(self) -> None:
-        start = self.waiting.popleft()
+        self.scheduled = False
         try:
-            start()
+            if self.waiting:
+                self.waiting.popleft()()
+            elif self.gated and self.starting < self.max_starting:
+                self.gated.popleft()(self._place())
         finally:
-            if self.waiting:  # a callback added now runs after the next poll
-                self.loop.call_soon(self._turn)
-            else:
-                self.scheduled = False
+            self._schedule()  # a callback added now runs after the next poll
 
 
 _turn_starts: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # loop → TurnStarts
 
 
 def turn_starts(loop: asyncio.AbstractEventLoop) -> TurnStarts:
-    if loop not in _turn_starts:
-        _turn_starts[loop] = TurnStarts(loop)
+    if loop not in _turn_starts:  # two places a stage thread: one runs, one is ready next
+        _turn_starts[loop] = TurnStarts(loop, max_starting=2 * cpu_cores())
     return _turn_starts[loop]
 
 
@@ -239,8 +278,39 @@ if HttpToolsProtocol is not None:
             )
 
         def _start_asgi_task(self, cycle, app) -> None:
-            start = partial(HttpToolsProtocol._start_asgi_task, self, cycle, app)
-            turn_starts(self.loop).add(start)
+            starts = turn_starts(self.loop)
+            ticket = cycle.scope["state"].get("ticket")  # admitted at the head
+            if ticket is None:
+                starts.add(partial(HttpToolsProtocol._start_asgi_task, self, cycle, app))
+            else:
+                starts.add_gated(partial(self._start_admitted, cycle, app, ticket))
+
+        def _start_admitted(self, cycle, app, ticket, release: Callable[[], None]) -> None:
+            """Start an admitted app holding a place (`TurnStarts.add_gated`), given back
+            when its first stage thread runs, when it waits for body bytes still to come,
+            or when it ends, whichever is first."""
+            loop = self.loop
+
+            def from_stage_thread() -> None:
+                try:
+                    loop.call_soon_threadsafe(release)
+                except RuntimeError:  # the loop has closed (shutdown): nothing to start
+                    pass
+
+            ticket.on_stage = from_stage_thread
+
+            async def receive():
+                if not cycle.message_event.is_set():
+                    release()  # waiting on the network now
+                return await cycle.receive()
+
+            async def placed_app(scope, _receive, send):
+                try:
+                    return await app(scope, receive, send)
+                finally:
+                    release()
+
+            HttpToolsProtocol._start_asgi_task(self, cycle, placed_app)
 
         def on_body(self, body: bytes) -> None:
             if not self._answered_at_head:

@@ -52,6 +52,8 @@ async def in_thread(
         try:
             if time.monotonic() >= deadline:  # waited past it for a thread
                 raise DeadlineExceeded()
+            if ticket is not None:
+                ticket.stage_runs()
             return fn(*args)
         finally:
             if ticket is not None:

@@ -259,3 +259,80 @@ def test_app_starts_run_one_per_loop_turn_in_order():
 
     asyncio.run(main())
     assert log == ["a", "next turn's work", "b", "handled", "c"]
+
+
+def test_admitted_starts_wait_for_a_place_and_plain_ones_do_not():
+    """`TurnStarts.add_gated`: with one place, the second admitted start waits until the
+    first gives it back (once, however often it says so); a plain start passes both."""
+    import asyncio
+
+    from service.edge import TurnStarts
+
+    log: list[str] = []
+    places: list = []
+
+    def gated(name: str):
+        def start(release) -> None:
+            log.append(name)
+            places.append(release)
+
+        return start
+
+    async def turns(n: int = 4) -> None:
+        for _ in range(n):
+            await asyncio.sleep(0)
+
+    async def main() -> None:
+        starts = TurnStarts(asyncio.get_running_loop(), max_starting=1)
+        starts.add_gated(gated("g1"))
+        starts.add_gated(gated("g2"))
+        starts.add_gated(gated("g3"))
+        starts.add(lambda: log.append("healthz"))
+        await turns()
+        assert log == ["healthz", "g1"]  # given last, started first
+        places[0]()
+        places[0]()  # said twice: still one place
+        await turns()
+        assert log == ["healthz", "g1", "g2"]
+        places[1]()
+        await turns()
+        assert log == ["healthz", "g1", "g2", "g3"]
+
+    asyncio.run(main())
+
+
+def test_a_slow_upload_gives_its_start_place_to_the_next(
+    make_settings, orientation_png, monkeypatch
+):
+    """Admitted apps start as places free (2 × cores, one core here: two places). Two
+    uploads that stall mid-body wait on the network, not for a thread: they give their
+    places up, and a third request, sent whole, is served while they still wait."""
+    import service.edge as edge
+
+    monkeypatch.setattr(edge, "cpu_cores", lambda: 1)
+    settings = make_settings(max_in_flight=8, request_timeout_s=30)
+    body = (
+        b'--b\r\nContent-Disposition: form-data; name="input"\r\n\r\norientation\r\n'
+        b'--b\r\nContent-Disposition: form-data; name="image"; filename="o.png"\r\n'
+        b"Content-Type: image/png\r\n\r\n" + orientation_png + b"\r\n--b--\r\n"
+    )
+    head = (
+        b"POST /reconstruct HTTP/1.1\r\nHost: x\r\n"
+        b"Content-Type: multipart/form-data; boundary=b\r\n"
+        b"Content-Length: %d\r\n\r\n" % len(body)
+    )
+    with InProcessServer(settings) as server:
+        admission = server.app.state.runtime.admission
+        slow = [server.connect(), server.connect()]
+        try:
+            for s in slow:
+                s.sendall(head + body[:100])  # and the rest never comes
+            wait_until(lambda: admission.active == 2, 5, "both slow uploads admitted")
+            with server.connect() as s:
+                s.sendall(head + body)
+                answer = read_answer(s)
+            assert answer.startswith(b"HTTP/1.1 200"), answer[:300]
+            assert admission.active == 2  # the slow ones still wait for their bodies
+        finally:
+            for s in slow:
+                s.close()

@@ -157,3 +157,21 @@ def test_threads_started_for_the_models_run_below_the_loop_too(make_settings):
     assert len(started) > pool_threads
     level = {tid: nice for tid, nice in started.items() if nice != min(base + 3, 19)}
     assert not level, f"threads at the loop's priority: {level} (base {base})"
+
+
+def test_the_first_stage_thread_tells_the_ticket_once():
+    """`Ticket.on_stage` (the edge's start gate) is called from the first stage's thread,
+    as that stage begins, and not again for the stages after it."""
+    calls: list[str] = []
+    admission = Admission(capacity=4, timeout_s=30, retry_after_s=1)
+
+    async def main():
+        ticket = admission.admit()
+        ticket.on_stage = lambda: calls.append(threading.current_thread().name)
+        with ThreadPoolExecutor(1, "stage") as pool:
+            await in_thread(ticket, lambda: calls.append("first stage"), pool=pool, stage="read")
+            await in_thread(ticket, lambda: None, pool=pool, stage="model")
+        ticket.drop()
+
+    asyncio.run(main())
+    assert len(calls) == 2 and calls[0].startswith("stage") and calls[1] == "first stage"
