@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import threading
 import time
+from collections.abc import Awaitable
 from concurrent.futures import Executor
 
 from ..admission import Ticket
@@ -103,3 +104,17 @@ async def run_jobs(
                 ticket.admission.count("model", "refused")
             raise
     return outs
+
+
+async def together(*steps: Awaitable) -> list:
+    """The results of `steps`, run at once (two stages that do not need each other, on
+    different pools). The first failure cancels the others and is raised as itself, as
+    one stage's error would be (asyncio.TaskGroup would wrap it in an ExceptionGroup)."""
+    tasks = [asyncio.ensure_future(step) for step in steps]
+    try:
+        return list(await asyncio.gather(*tasks))
+    except BaseException:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        raise

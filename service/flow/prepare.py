@@ -98,15 +98,10 @@ def prepare(
             raise invalid("mask cannot be combined with input=orientation (the label is the mask)")
         image = pp.orientation_upload(data, _intake_limits(settings, min_side=1))
         pngs = orientation_pngs(image) if debug else None
-        timings = {"preprocess": time.perf_counter() - t0}
-        source = "form"
+        prepared = Prepared(image, {"preprocess": time.perf_counter() - t0}, pngs, view, "form")
         if view is None and bust is not None:
-            from ..reconstruct.view import estimate_view
-
-            t1 = time.perf_counter()
-            view, source = estimate_view(image, bust), "label"
-            timings["view"] = time.perf_counter() - t1
-        return Prepared(image, timings, pngs, view, source)
+            estimate_label_view(prepared, bust)
+        return prepared
     s = _preprocess_settings(settings)
     result = pp.preprocess(data, mask, s, debug_images=debug, cache=sessions)
     timings = {"preprocess": time.perf_counter() - t0}
@@ -115,6 +110,18 @@ def prepare(
     crop = _photo_crop(data, result.pose.crop, s) if debug else None
     pngs = dict(result.debug_png) if debug else None
     return Prepared(image, timings, pngs, result.view, "pose", crop)
+
+
+def estimate_label_view(prepared: Prepared, bust) -> Prepared:
+    """Fill in the view of an orientation input from its label channel against `bust`
+    (`reconstruct.view.estimate_view`), timed as "view". It reads the input alone, so the
+    router runs it beside the network (runs in a worker thread)."""
+    from ..reconstruct.view import estimate_view
+
+    t0 = time.perf_counter()
+    prepared.view, prepared.view_source = estimate_view(prepared.image, bust), "label"
+    prepared.timings["view"] = time.perf_counter() - t0
+    return prepared
 
 
 def _photo_crop(data: bytes, crop: np.ndarray, s) -> np.ndarray:

@@ -7,10 +7,11 @@ it covers (hair pixels cost nothing: hair may hide the bust or lie beyond it), a
 a point for each pixel of the face's front half labelled hair less one labelled body
 (the bust is symmetric: only the face tells a head turned left from right, or front
 from back), on a 64×64 grid. A bank of bust silhouettes over a coarse grid of views (ry
-every 15°, tx and ty every 5 cm, tz every 15 cm; built once per bust) gives the best
-start by one matrix product; a pattern search over all six parameters (steps halved three
-times) refines it, scoring each view by casting only the rays that can meet the bust
-(`camera_kernels.silhouette` without drawing) and each view once. Its cost is in
+every 15°, tx and ty every 5 cm, tz every 15 cm; drawn on a 32×32 grid, built once per
+bust) gives the best start by one matrix product; a pattern search over all six
+parameters (steps halved three times) refines it, scoring each view by casting only the
+rays that can meet the bust (`camera_kernels.silhouette` without drawing) and each view
+once. Its cost is in
 docs/BENCHMARKS.md (bench/e2e.py's `view` column). Weak on ry: the turn of the head is
 told by the face alone.
 """
@@ -29,6 +30,7 @@ from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY
 from . import camera_kernels
 
 SIZE = 64
+BANK_SIZE = 32  # the bank only picks the search's start: a quarter of the pixels to read
 # (low, high) of each view parameter: SPEC §4's random views with slack
 RANGES = {
     "rx": (-30.0, 30.0),
@@ -61,18 +63,18 @@ def check_view(values: dict[str, float]) -> View:
 FACE = 1  # the face ellipsoid of the project's bust (hairnet.bust: cranium, face, …)
 FACE_WEIGHT = 0.5
 _NO_MAPS = np.empty((0, 0, 0), np.float32)  # `silhouette` scores without drawing
-_NO_WEIGHTS = np.zeros((2, SIZE, SIZE), np.float32)  # … or draws without scoring
 
 
-def _render(view: View, ell: np.ndarray) -> np.ndarray:
-    """(2·SIZE²,) float32: bust silhouette, then the face's front half."""
-    out = np.empty((2, SIZE, SIZE), np.float32)
-    camera_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, _NO_WEIGHTS, out)
+def _render(view: View, ell: np.ndarray, size: int = SIZE) -> np.ndarray:
+    """(2·size²,) float32: bust silhouette, then the face's front half."""
+    out = np.empty((2, size, size), np.float32)
+    no_weights = np.zeros((2, size, size), np.float32)
+    camera_kernels.silhouette(camera_matrix(view), ell, FACE, FOCAL_PX, no_weights, out)
     return out.ravel()
 
 
 def _views_bank(bust: Bust) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 6) coarse views and (V, SIZE²) float32 their silhouettes, once per bust."""
+    """(V, 6) coarse views and (V, 2·BANK_SIZE²) float32 their silhouettes, once per bust."""
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     key = ell.tobytes()
     with _lock:
@@ -93,17 +95,17 @@ def _views_bank(bust: Bust) -> tuple[np.ndarray, np.ndarray]:
             .reshape(6, -1)
             .T
         )
-        masks = np.stack([_render(View.from_array(v), ell) for v in grid])
+        masks = np.stack([_render(View.from_array(v), ell, BANK_SIZE) for v in grid])
         _bank[key] = (grid, masks)
         return _bank[key]
 
 
-def _weights(label: np.ndarray) -> np.ndarray:
-    """(2·SIZE²,) float32: per bust pixel +1 on background, −1 on body; per face pixel
+def _weights(label: np.ndarray, size: int = SIZE) -> np.ndarray:
+    """(2·size²,) float32: per bust pixel +1 on background, −1 on body; per face pixel
     ±FACE_WEIGHT on hair / body (a face is rarely all hidden by hair)."""
 
-    def share(mask: np.ndarray) -> np.ndarray:  # of each SIZE-grid cell's pixels
-        return cv2.resize(mask.astype(np.float32), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
+    def share(mask: np.ndarray) -> np.ndarray:  # of each size-grid cell's pixels
+        return cv2.resize(mask.astype(np.float32), (size, size), interpolation=cv2.INTER_AREA)
 
     body, background = share(label == LABEL_BODY), share(label == LABEL_BACKGROUND)
     hair = 1.0 - body - background
@@ -119,7 +121,7 @@ def estimate_view(image: np.ndarray, bust: Bust) -> View:
         return View()
     w = _weights(label)
     grid, masks = _views_bank(bust)
-    best = grid[int(np.argmin(masks @ w))].copy()
+    best = grid[int(np.argmin(masks @ _weights(label, BANK_SIZE)))].copy()
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
     lo = np.array([_SEARCH[n][0] for n in NAMES]) * 1.5
     hi = np.array([_SEARCH[n][1] for n in NAMES]) * 1.5

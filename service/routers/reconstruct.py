@@ -23,8 +23,8 @@ from ..answers.json_body import answer_json
 from ..answers.strand_files import BINARY_CONTENT, answer_file
 from ..deps import RuntimeDep, SettingsDep, TicketDep
 from ..flow import deliver, prepare
-from ..flow.offload import in_thread, run_jobs
-from ..inference.strand_jobs import StrandJob
+from ..flow.offload import in_thread, run_jobs, together
+from ..inference.strand_jobs import StrandJob, StrandOutput
 from ..schemas import DEFAULT_STRANDS, ERROR_RESPONSES, FormatName, InputKind, ReconstructResponse
 from ..uploads import check_strands, parse_view, read_upload, strict_reconstruct_form
 
@@ -91,14 +91,28 @@ async def reconstruct(
     data = await read_upload(image, "image", settings)
     mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug
+    # an orientation input's view is read from its label alone: estimated beside the network
+    estimate = wants_view and input == "orientation" and given_view is None
     prepared, grid = await in_thread(
         ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
-        given_view, wants_view, pool=runtime.stages, stage="preprocess",
+        given_view, wants_view and not estimate, pool=runtime.stages, stage="preprocess",
     )  # fmt: skip
-    t_queue = time.perf_counter()
-    job = StrandJob(image=prepared.image, grid=grid)
-    (out,) = await run_jobs(runtime, [job], ticket)
-    t_model = time.perf_counter() - t_queue
+
+    async def model() -> tuple[StrandOutput, float]:
+        t_queue = time.perf_counter()
+        (out,) = await run_jobs(runtime, [StrandJob(image=prepared.image, grid=grid)], ticket)
+        return out, time.perf_counter() - t_queue
+
+    if estimate:
+        (out, t_model), _ = await together(
+            model(),
+            in_thread(
+                ticket, prepare.estimate_label_view, prepared, runtime.model.bust,
+                pool=runtime.stages, stage="preprocess",
+            ),
+        )  # fmt: skip
+    else:
+        out, t_model = await model()
     target = deliver.FitTarget(prepared.image, prepared.view) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,

@@ -175,3 +175,35 @@ def test_the_first_stage_thread_tells_the_ticket_once():
 
     asyncio.run(main())
     assert len(calls) == 2 and calls[0].startswith("stage") and calls[1] == "first stage"
+
+
+def test_together_raises_the_first_failure_itself_and_cancels_the_rest():
+    """`offload.together` (the view estimate beside the network): both results in order;
+    a failing step's own exception, not an ExceptionGroup, and the other step cancelled."""
+    from service.flow.offload import together
+
+    cancelled: list[str] = []
+
+    async def slow() -> str:
+        try:
+            await asyncio.sleep(30)
+        except asyncio.CancelledError:
+            cancelled.append("slow")
+            raise
+        return "slow"
+
+    async def fails() -> None:
+        await asyncio.sleep(0)
+        raise DeadlineExceeded()
+
+    async def value(v: int) -> int:
+        await asyncio.sleep(0)
+        return v
+
+    async def main():
+        assert await together(value(1), value(2)) == [1, 2]
+        with pytest.raises(DeadlineExceeded):
+            await together(slow(), fails())
+
+    asyncio.run(main())
+    assert cancelled == ["slow"]
