@@ -89,9 +89,14 @@ INIT ?= models/hairnet-v1
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
+# the network: configs/cpu-half.json (half width), configs/cpu-wide.json (the paper's
+# channels at 128 px, grown from a half-width INIT by training.widen); its run folder
+CONFIG ?= configs/cpu-half.json
+RUN ?= runs/$(basename $(notdir $(CONFIG)))
+
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
-	$(PY) -m training.train --config configs/cpu-half.json --init $(INIT) \
-	    --data_dir $(TRAIN_DATA) \
+	$(PY) -m training.train --config $(CONFIG) --init $(INIT) \
+	    --data_dir $(TRAIN_DATA) --out_dir $(RUN) \
 	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
 # a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0; at 8e-5
@@ -102,7 +107,7 @@ EMA ?= 0.999
 
 export: setup-dev  # the shipped model is kept as runs/previous, the baseline of `make evaluate`
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
-	$(PY) -m training.export --checkpoint runs/cpu-half/ckpt-best.pt --out models/hairnet-v1 \
+	$(PY) -m training.export --checkpoint $(RUN)/ckpt-best.pt --out models/hairnet-v1 \
 	    --calib-data $(TRAIN_DATA) --version $(VERSION)
 
 evaluate: setup-dev
@@ -136,7 +141,7 @@ V4_HEADING := Generator v4's test split (data/test-v4: front hair laid on the ch
 bench: setup-dev
 	$(PY) -m bench.synth
 	$(PY) -m bench.preprocess
-	$(PY) -m bench.inference --checkpoint runs/cpu-half/ckpt-best.pt --model models/hairnet-v1
+	$(PY) -m bench.inference --checkpoint $(RUN)/ckpt-best.pt --model models/hairnet-v1
 	$(PY) -m bench.e2e
 	$(PY) -m bench.throughput
 

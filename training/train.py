@@ -10,7 +10,9 @@ Single process (CPU, or one GPU with device=cuda):
 `--init FOLDER` starts from the weights of a shipped model folder (its three ONNX graphs,
 `training.onnx_weights`) with a fresh optimiser and schedule: the shipped model is the
 resume point between machines, where checkpoints are not kept. The folder's model.json
-fixes the network configuration; a config or command line that asks for another is refused.
+fixes the network configuration; a config or command line that asks for another is refused,
+unless it only grows the hidden channels (`width`, `feature_channels`, `mlp_hidden`): then
+the shipped network is widened first without changing what it computes (`training.widen`).
 The starting weights are validated first (step 0), so a chunk's best checkpoint is never
 worse than where it started.
 
@@ -66,7 +68,8 @@ import torch
 from .data import EpochSampler, ShardDataset, image_to_float, make_loader
 from .losses import HairLoss
 from .model import HairNet, ModelConfig
-from .onnx_weights import load_onnx_weights, model_config
+from .onnx_weights import from_model_folder, load_onnx_weights, model_config
+from .widen import GROWS, can_widen, widen
 
 MODEL_KEYS = tuple(f.name for f in fields(ModelConfig))
 
@@ -331,14 +334,20 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
     model = HairNet(cfg.model_config())
     if cfg.init and ckpt is None:
         shipped = model_config(cfg.init)
-        if shipped != cfg.model_config():
+        if shipped == cfg.model_config():
+            load_onnx_weights(model, cfg.init)
+            how = "the weights"
+        elif can_widen(shipped, cfg.model_config()):  # the same function, more channels
+            model = widen(from_model_folder(cfg.init), cfg.model_config(), seed=cfg.seed).train()
+            how = "the weights, widened (training.widen),"
+        else:
             raise SystemExit(
                 f"--init {cfg.init}: its network is {asdict(shipped)}, "
-                f"the config asks for {asdict(cfg.model_config())}"
+                f"the config asks for {asdict(cfg.model_config())} "
+                f"(a network may only grow in {', '.join(GROWS)})"
             )
-        load_onnx_weights(model, cfg.init)
         if master:
-            print(f"initialised from the weights of {cfg.init}", file=sys.stderr)
+            print(f"initialised from {how} of {cfg.init}", file=sys.stderr)
     model = model.to(cfg.device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)

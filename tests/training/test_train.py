@@ -219,8 +219,30 @@ def test_init_starts_training_from_the_shipped_weights(exported, shards, tmp_pat
 
 def test_init_refuses_another_network(exported, shards, tmp_path):
     folder, _ = exported
-    with pytest.raises(SystemExit, match="its network is"):
-        train(*config(shards, tmp_path, "--init", str(folder), "--width", "0.25"))
+    for other in (("--z_dim", "16"), ("--image_size", "32"), ("--feature_channels", "8")):
+        with pytest.raises(SystemExit, match="its network is"):
+            train(*config(shards, tmp_path, "--init", str(folder), *other))
+
+
+def test_init_into_a_wider_network_starts_from_the_same_function(exported, shards, tmp_path):
+    """`--init` with more channels than the shipped network (training.widen): the wider
+    network has the new shapes and, one step at a vanishing rate later, still gives the
+    shipped network's strands."""
+    from training.onnx_weights import from_model_folder
+
+    folder, _ = exported
+    cfg, resume, overrides = config(shards, tmp_path, "--init", str(folder), "--max_steps", "1",
+                                    "--lr", "1e-12", "--warmup_steps", "0", "--width", "0.25",
+                                    "--feature_channels", "24")  # fmt: skip
+    train(cfg, resume, overrides)
+    small = from_model_folder(folder)
+    wide = HairNet.from_checkpoint(tmp_path / "ckpt-latest.pt").eval()
+    assert wide.num_params() > small.num_params()
+    assert wide.decoder.conv3.weight.shape[0] == 24
+    image = torch.rand(2, *IMAGE_SHAPE)
+    with torch.no_grad():
+        for got, want in zip(wide(image), small(image), strict=True):
+            torch.testing.assert_close(got, want, rtol=0, atol=1e-4)
 
 
 def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
