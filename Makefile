@@ -79,7 +79,8 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # of generator 2 (chunks 2–6), data/train-v2-s3 seed 3 (chunk 7, 1.6.0), data/train-v3-s4
 # seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9, 1.8.0),
 # data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), data/train-v4-s7 seed 7
-# (chunk 11, 1.9.0), seed 8 of generator 4 (the next chunk: docs/TRAINING.md).
+# (chunk 11, 1.9.0), seed 8 of generator 4 (chunk 12 half width, stopped; chunk 13, 1.10.0,
+# the wide network's first, ~1.9 passes; the next chunk goes on with it: docs/TRAINING.md).
 SEED ?= 8
 GENERATOR ?= 4
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
@@ -89,9 +90,10 @@ INIT ?= models/hairnet-v1
 montage: setup-dev
 	$(PY) -m training.synth montage --out docs/synth
 
-# the network: configs/cpu-half.json (half width), configs/cpu-wide.json (the paper's
-# channels at 128 px, grown from a half-width INIT by training.widen); its run folder
-CONFIG ?= configs/cpu-half.json
+# the network: configs/cpu-wide.json (the paper's channels at 128 px, 1.10.0 on: grown from
+# the half-width 1.9.0 by training.widen), configs/cpu-half.json (models/hairnet-v1-half,
+# with INIT=models/hairnet-v1-half); its run folder
+CONFIG ?= configs/cpu-wide.json
 RUN ?= runs/$(basename $(notdir $(CONFIG)))
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
