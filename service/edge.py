@@ -100,8 +100,11 @@ class TurnStarts:
         self.gated.append(start)
         self._schedule()
 
+    def _gate_open(self) -> bool:
+        return bool(self.gated) and self.starting < self.max_starting
+
     def _ready(self) -> bool:
-        return bool(self.waiting) or (bool(self.gated) and self.starting < self.max_starting)
+        return bool(self.waiting) or self._gate_open()
 
     def _schedule(self) -> None:
         if not self.scheduled and self._ready():
@@ -126,7 +129,7 @@ class TurnStarts:
         try:
             if self.waiting:
                 self.waiting.popleft()()
-            elif self.gated and self.starting < self.max_starting:
+            elif self._gate_open():
                 self.gated.popleft()(self._place())
         finally:
             self._schedule()  # a callback added now runs after the next poll

@@ -331,11 +331,11 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
         raise SystemExit(f"{len(train_data)} training samples < batch_size × world")
 
     # -------------------------------------------------------------- model, loss, optimiser
-    model = HairNet(cfg.model_config())
+    model = None
     if cfg.init and ckpt is None:
         shipped = model_config(cfg.init)
         if shipped == cfg.model_config():
-            load_onnx_weights(model, cfg.init)
+            model = load_onnx_weights(HairNet(cfg.model_config()), cfg.init)
             how = "the weights"
         elif can_widen(shipped, cfg.model_config()):  # the same function, more channels
             model = widen(from_model_folder(cfg.init), cfg.model_config(), seed=cfg.seed).train()
@@ -348,6 +348,8 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
             )
         if master:
             print(f"initialised from {how} of {cfg.init}", file=sys.stderr)
+    if model is None:
+        model = HairNet(cfg.model_config())
     model = model.to(cfg.device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)

@@ -28,15 +28,10 @@ GROWS = ("width", "feature_channels", "mlp_hidden")  # what a widening may chang
 
 
 def can_widen(small: ModelConfig, wide: ModelConfig) -> bool:
-    """Whether `wide` is `small` with some hidden channel counts grown (none shrunk)."""
-    same = {k: v for k, v in asdict(small).items() if k not in GROWS}
-    if same != {k: v for k, v in asdict(wide).items() if k not in GROWS}:
-        return False
-    a, b = HairNet(small), HairNet(wide)
-    return all(
-        all(x >= y for x, y in zip(pb.shape, pa.shape, strict=True))
-        for pa, pb in zip(a.parameters(), b.parameters(), strict=True)
-    )
+    """Whether `wide` is `small` with some hidden channel counts grown (none shrunk): every
+    count is `ModelConfig.ch` of a `GROWS` field, and `ch` never falls as they rise."""
+    a, b = asdict(small), asdict(wide)
+    return all(b[k] >= a[k] if k in GROWS else b[k] == a[k] for k in a)
 
 
 def _copies(n_old: int, n_new: int) -> torch.Tensor:
@@ -95,14 +90,13 @@ def widen(small: HairNet, wide_config: ModelConfig, noise: float = 1e-3, seed: i
             cols = rows
         return cols
 
-    identity = torch.arange
     # encoder: image (3 channels) → … → z (fixed size, so the last rows copy nothing)
     enc = list(zip(small.encoder.convs, wide.encoder.convs, strict=True))
-    chain(enc, identity(3))
+    chain(enc, torch.arange(3))
 
     # decoder: z → fc1 → fc2 (c0 channels × 4 × 4, channel-major) → conv1 → conv2 → conv3
     d_old, d_new = small.decoder, wide.decoder
-    fc1_rows = chain([(d_old.fc1, d_new.fc1)], identity(small.config.z_dim))
+    fc1_rows = chain([(d_old.fc1, d_new.fc1)], torch.arange(small.config.z_dim))
     c0 = _copies(d_old.c0, d_new.c0)  # (c0_new,)
     fc2_rows = (c0[:, None] * 16 + torch.arange(16)[None, :]).reshape(-1)
     op.layer(d_old.fc2, d_new.fc2, fc2_rows, fc1_rows)

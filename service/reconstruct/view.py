@@ -11,9 +11,8 @@ every 15°, tx and ty every 5 cm, tz every 15 cm; drawn on a 32×32 grid, built 
 bust) gives the best start by one matrix product; a pattern search over all six
 parameters (steps halved three times) refines it, scoring each view by casting only the
 rays that can meet the bust (`camera_kernels.silhouette` without drawing) and each view
-once. Its cost is in
-docs/BENCHMARKS.md (bench/e2e.py's `view` column). Weak on ry: the turn of the head is
-told by the face alone.
+once. Its cost is in docs/BENCHMARKS.md (bench/e2e.py's `view` column). Weak on ry: the
+turn of the head is told by the face alone.
 """
 
 from __future__ import annotations
