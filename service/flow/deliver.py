@@ -17,26 +17,35 @@ from ..inference.strand_jobs import StrandOutput
 from ..reconstruct import fit as fitting
 from ..reconstruct.density import StrandGrid
 from ..reconstruct.refine import absolute, reconstruct
+from ..reconstruct.region import Region
 from ..runtime import Runtime
 from .prepare import Prepared
 
 
 @dataclass(frozen=True)
 class FitTarget:
-    """What the fitting stage fits to: image (3, 256, 256) SPEC §5 input and its view."""
+    """What the fitting stage fits to: image (3, 256, 256) SPEC §5 input and its view;
+    region : `Region.of(image)` when computed ahead (`prepare.fit_ahead`), else None."""
 
     image: np.ndarray
     view: View
+    region: Region | None = None
 
 
 def fit_change(
     runtime: Runtime, out: StrandOutput, grid: StrandGrid, target: FitTarget
 ) -> fitting.Change:
-    """The fitting stage (`service.reconstruct.fit`) on the network's absolute strands."""
+    """The fitting stage (`service.reconstruct.fit`) on the network's absolute strands,
+    its loops over the guides cut over the refinement pool's threads (a thread a core)."""
     params = runtime.fit_params
     plan = fitting.guide_cache(grid.height, grid.width, grid.cells, params)
     guides = absolute(out.positions, grid.roots, out.cells, plan.strands)
-    return fitting.change(plan, guides, target.image, target.view, runtime.model.bust, params)
+    pools = runtime.pools
+    return fitting.change(
+        plan, guides, target.image, target.view, runtime.model.bust, params, target.region,
+        parts=pools.refine_threads if pools is not None else 1,
+        pool=pools.refine if pools is not None else None,
+    )  # fmt: skip
 
 
 def finish(

@@ -17,6 +17,7 @@ from ..answers.debug_images import orientation_pngs
 from ..cores import cpu_cores
 from ..error_answers import invalid
 from ..reconstruct.density import StrandGrid
+from ..reconstruct.region import Region
 from ..runtime import Runtime
 from ..settings import Settings
 
@@ -27,7 +28,8 @@ class Prepared:
     debug : name → PNG bytes (mask, orientation, overlay) when asked for;
     view : the SPEC view the input was seen from (the photo's head pose, the `view` form
         field, or estimated from the label channel); view_source : 'pose' | 'form' |
-        'label'; crop : (256, 256, 3) uint8 BGR photo in the SPEC frame (debug only)."""
+        'label'; crop : (256, 256, 3) uint8 BGR photo in the SPEC frame (debug only);
+    region : the input's hair as the fitting reads it, when computed ahead (`fit_ahead`)."""
 
     image: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)
@@ -35,6 +37,7 @@ class Prepared:
     view: View | None = None
     view_source: str = "pose"
     crop: np.ndarray | None = None
+    region: Region | None = None
 
 
 _PREPROCESS_SETTINGS: dict[tuple, object] = {}
@@ -121,6 +124,21 @@ def estimate_label_view(prepared: Prepared, bust) -> Prepared:
     t0 = time.perf_counter()
     prepared.view, prepared.view_source = estimate_view(prepared.image, bust), "label"
     prepared.timings["view"] = time.perf_counter() - t0
+    return prepared
+
+
+def fit_ahead(prepared: Prepared, bust, estimate: bool, region: bool) -> Prepared:
+    """What the fitting needs of the input alone, so that the router runs it beside the
+    network and the fitting, which waits for the network's strands, does not: the view
+    when `estimate` (`estimate_label_view`) and, with `region`, the hair region
+    (`reconstruct.region`), timed as "fit.region" (runs in a worker thread)."""
+    if estimate:
+        estimate_label_view(prepared, bust)
+    if not region:
+        return prepared
+    t0 = time.perf_counter()
+    prepared.region = Region.of(prepared.image)
+    prepared.timings["fit.region"] = time.perf_counter() - t0
     return prepared
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 
@@ -43,51 +42,59 @@ def in_hair(hair, c, r):
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def screened_solve(c0, r0, steps, target, n, weight, out, cp, dp):
+def screened_factors(weight, size, cp, inv):
+    """Thomas' algorithm's forward factors of the screened system (`screened_solve`) for
+    its rows 0 … size − 1 but the last: they depend on the weight and the row alone, not
+    on the strand, the axis or the pass, so a call computes them once and every solve
+    runs without a division. writes cp, inv : (≥ size,) float64."""
+    prev = 0.0
+    for k in range(size):
+        inv[k] = 1.0 / (2.0 + weight + prev)
+        cp[k] = -inv[k]
+        prev = cp[k]
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def screened_solve(c0, r0, steps, target, n, weight, out, cp, inv, dp):
     """The 2D path x_1..x_n from the fixed x_0 = (c0, r0) that minimises
     Σ |x_k+1 − x_k − steps_k|² + weight · Σ |x_k − target_k−1|² (a tridiagonal solve per
-    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]; cp, dp : (≥ n,)
-    float64 scratch (a strand's solves share them)."""
+    axis, Thomas' algorithm); steps, target : (≥ n, 2); writes out[:n]; cp, inv :
+    `screened_factors`' for this weight (≥ n); dp : (≥ n,) float64 scratch."""
+    # rows k = 1..n: −x_k−1 + (2 + w) x_k − x_k+1 = d_k−1 − d_k + w t_k, last row 1 + w
+    last = 1.0 / (1.0 + weight + (cp[n - 2] if n > 1 else 0.0))
     for axis in range(2):
-        x0 = c0 if axis == 0 else r0
-        # rows k = 1..n: −x_k−1 + (2 + w) x_k − x_k+1 = d_k−1 − d_k + w t_k, last row 1 + w
+        prev = c0 if axis == 0 else r0
         for k in range(n):
-            diag = (1.0 if k == n - 1 else 2.0) + weight
-            rhs = steps[k, axis] + weight * target[k, axis]
+            rhs = steps[k, axis] + weight * target[k, axis] + prev
             if k < n - 1:
                 rhs -= steps[k + 1, axis]
-            if k == 0:
-                rhs += x0
-                cp[k] = -1.0 / diag
-                dp[k] = rhs / diag
-            else:
-                m = diag + cp[k - 1]
-                cp[k] = -1.0 / m
-                dp[k] = (rhs + dp[k - 1]) / m
+            dp[k] = rhs * (inv[k] if k < n - 1 else last)
+            prev = dp[k]
         out[n - 1, axis] = dp[n - 1]
         for k in range(n - 2, -1, -1):
             out[k, axis] = dp[k] - cp[k] * out[k + 1, axis]
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def screened_path(px, top, a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, weight, passes, xy):
+def screened_path(
+    px, top, a, n, steps, units, lengths, cos_phi, sin_phi, cos_dev, sin_dev, weight, passes,
+    xy, cp, inv, dp,
+):  # fmt: skip
     """The screened path of one strand traced from its point a over n steps.
 
     px : (p, 2) its predicted pixels; top : (p,) bool its top-layer points; steps : (≥ n,
-    2) the first pass's steps (the field read at the predicted points); the field is read
-    again along the solved path `passes` times and the path solved again; writes xy[:n],
-    the pixels of points a + 1 … a + n.
+    2) the first pass's steps (the field read at the predicted points); units, lengths :
+    (≥ n, 2) and (≥ n,) the predicted steps' unit directions and lengths (px); the field
+    is read again along the solved path `passes` times and the path solved again; writes
+    xy[:n], the pixels of points a + 1 … a + n. cp, inv, dp : `screened_solve`'s.
     """
-    cp, dp = np.empty(n), np.empty(n)
-    screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, dp)
+    screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, inv, dp)
     for _ in range(passes):
         bc, br = float(px[a, 0]), float(px[a, 1])
         for q in range(n):
-            j = a + 1 + q
-            sc, sr = px[j, 0] - px[j - 1, 0], px[j, 1] - px[j - 1, 1]
-            step = math.sqrt(sc * sc + sr * sr)
-            if top[j] and step > 1e-6:
-                uc, ur = sc / step, sr / step
+            step = lengths[q]
+            if top[a + 1 + q] and step > 1e-6:
+                uc, ur = units[q, 0], units[q, 1]
                 tc, tr = field_at(cos_phi, sin_phi, bc, br, uc, ur)  # midpoint rule
                 tc, tr = field_at(
                     cos_phi, sin_phi, bc + 0.5 * step * tc, br + 0.5 * step * tr, tc, tr
@@ -95,4 +102,4 @@ def screened_path(px, top, a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, weig
                 tc, tr = within(uc, ur, tc, tr, cos_dev, sin_dev)
                 steps[q, 0], steps[q, 1] = step * tc, step * tr
             bc, br = xy[q, 0], xy[q, 1]
-        screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, dp)
+        screened_solve(px[a, 0], px[a, 1], steps, px[a + 1 :], n, weight, xy, cp, inv, dp)

@@ -58,11 +58,11 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
 
-from hairnet import orientation
 from hairnet.bust import Bust
 from hairnet.camera import IMAGE_SIZE, View
 from hairnet.model_folder import POINTS
@@ -72,7 +72,10 @@ from . import blend_kernels as bk
 from .density import cell_uv, nearest_per_cell
 from .fit_params import FitParams
 from .outline import to_outline
+from .region import Region
 from .tracing import trace
+
+MIN_GUIDES_PER_THREAD = 256  # below this a second thread costs more than it saves
 
 
 @dataclass(frozen=True)
@@ -179,23 +182,31 @@ def change(
     view: View,
     bust: Bust,
     params: FitParams,
+    region: Region | None = None,
+    parts: int = 1,
+    pool: Executor | None = None,
 ) -> Change:
     """The fitting of n strands, from their guides' predicted strands.
 
     predicted : (m, p, 3) float32 metres, absolute, the guides' strands (plan.strands)
+    region : `Region.of(image)`, when it was computed ahead (beside the network)
+    parts, pool : the per-guide loops cut into up to `parts` slices of at least
+        `MIN_GUIDES_PER_THREAD`, run side by side on `pool` (`parts.in_parts`)
     """
     n, p = len(plan.own), predicted.shape[1]
     none = Change(
         np.full((n, 4), -1, np.int64), np.zeros((n, 4), np.float32),
         np.zeros((1, p, 3), np.float32), 0,
     )  # fmt: skip
-    if not (image[2] == orientation.LABEL_HAIR).any():
+    region = Region.of(image) if region is None else region
+    if region.empty:
         return none
+    parts = max(1, min(parts, len(predicted) // MIN_GUIDES_PER_THREAD))
     base = smooth(predicted, params.smooth_sigma)  # the shape refinement will keep
-    fitted, traced = trace(base, image, view, bust, params)
+    fitted, traced = trace(base, region, view, bust, params, parts, pool)
     if params.pull_sigma >= 0:  # every guide, traced or not (a hidden layer shows too)
         fitted = np.where(traced[:, None, None], fitted, base)
-        fitted = to_outline(fitted, image[2] == orientation.LABEL_HAIR, view, bust, params)
+        fitted = to_outline(fitted, region, view, bust, params, parts, pool)
         traced |= (fitted != base).any(axis=(1, 2))
     if not traced.any():
         return none

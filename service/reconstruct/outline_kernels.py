@@ -29,7 +29,7 @@ def outline_moves(
     pixel's point at the point's own depth.
 
     points : (m, p, 3) float32 metres; px (m, p, 2), depth (m, p): their projection
-    out_dist, hc, hr, in_dist, ec, er : (S, S) float64; rim : (S, S) bool
+    out_dist, hc, hr, in_dist, ec, er : (S, S) float32 (`region.nearest_pixel`); rim : (S, S) bool
     writes strand, point (K,) int64, target (K, 3) float32, pushed (K,) bool; returns K
     """
     size = out_dist.shape[0]

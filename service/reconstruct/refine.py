@@ -26,7 +26,7 @@ moved out of the code").
 from __future__ import annotations
 
 import math
-from concurrent.futures import Executor, ThreadPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +35,7 @@ from hairnet.bust import Bust
 from hairnet.collide import colliders
 
 from . import refine_kernels as kernels
+from .parts import in_parts
 
 # Float32 output of a point placed exactly on the grown surface can round to just inside
 # it; 2 µm more than asked (float32 resolves ~0.1 µm at 2 m) keeps every point outside.
@@ -134,19 +135,7 @@ def refine_with_radius(
         )  # fmt: skip
 
     parts = max(1, min(threads, n // MIN_STRANDS_PER_THREAD))
-    if parts == 1:
-        run(0, n)
-    else:
-        edges = np.linspace(0, n, parts + 1).astype(int)
-        own = ThreadPoolExecutor(parts, thread_name_prefix="refine") if pool is None else None
-        try:
-            runner = pool or own
-            slices = zip(edges[:-1], edges[1:], strict=True)
-            for f in [runner.submit(run, lo, hi) for lo, hi in slices]:
-                f.result()
-        finally:
-            if own is not None:
-                own.shutdown(wait=True)
+    in_parts(n, parts, run, pool, own_pool=True)
     return out, radius
 
 

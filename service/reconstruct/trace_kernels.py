@@ -68,10 +68,14 @@ def trace_strands(
     m, p = depth.shape
     path = np.empty((p + max_extra + 1, 3))
     steps = np.empty((p, 2))
+    units = np.empty((p, 2))  # the predicted steps' unit 2D directions and lengths
+    lengths = np.empty(p)
     xy = np.empty((p, 2))
     arc = np.empty(p + max_extra + 1)
     seg3 = np.empty(p)
     spacing = np.empty(p)
+    cp, inv, dp = np.empty(p), np.empty(p), np.empty(p)  # the screened solves'
+    fk.screened_factors(screen, p, cp, inv)
     for i in range(m):
         traced[i] = False
         a, v = -1, -1
@@ -114,10 +118,8 @@ def trace_strands(
                     break
                 sc, sr = px[i, j + 1, 0] - px[i, j, 0], px[i, j + 1, 1] - px[i, j, 1]
                 step = math.sqrt(sc * sc + sr * sr)
-                rc, rr = pc * 0.5, pr * 0.5
-                if step > 1e-6:
-                    rc += sc / step
-                    rr += sr / step
+                uc, ur = (sc / step, sr / step) if step > 1e-6 else (0.0, 0.0)
+                rc, rr = pc * 0.5 + uc, pr * 0.5 + ur
                 # where the field is read: the traced point, or the predicted one when
                 # screened (the solve below then keeps the path near the prediction)
                 bc, br = c, r
@@ -129,9 +131,9 @@ def trace_strands(
                         cos_phi, sin_phi, bc + 0.5 * step * tc, br + 0.5 * step * tr, tc, tr
                     )
                     if step > 1e-6:
-                        tc, tr = fk.within(sc / step, sr / step, tc, tr, cos_dev, sin_dev)
+                        tc, tr = fk.within(uc, ur, tc, tr, cos_dev, sin_dev)
                 else:  # under the top layer: the picture shows another strand's flow
-                    tc, tr = sc / step, sr / step
+                    tc, tr = uc, ur
                 nc, nr = c + step * tc, r + step * tr
                 if screen > 0.0:
                     nc, nr = float(px[i, j + 1, 0]), float(px[i, j + 1, 1])
@@ -141,6 +143,7 @@ def trace_strands(
                     break  # the region ends: so does the strand (or its traced part)
                 c, r, pc, pr = nc, nr, tc, tr
                 steps[n, 0], steps[n, 1] = step * tc, step * tr
+                units[n, 0], units[n, 1], lengths[n] = uc, ur, step
                 n += 1
                 if screen <= 0.0:
                     back_project(cam, focal, half, c, r, depth[i, j + 1], path, k)
@@ -149,8 +152,8 @@ def trace_strands(
                 j += 1
             if screen > 0.0 and n > 0:
                 fk.screened_path(
-                    px[i], top[i], a, n, steps, cos_phi, sin_phi, cos_dev, sin_dev, screen,
-                    passes, xy,
+                    px[i], top[i], a, n, steps, units, lengths, cos_phi, sin_phi, cos_dev,
+                    sin_dev, screen, passes, xy, cp, inv, dp,
                 )  # fmt: skip
                 for q in range(n):
                     back_project(cam, focal, half, xy[q, 0], xy[q, 1], depth[i, a + 1 + q], path, k)

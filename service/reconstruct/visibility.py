@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +12,7 @@ from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE
 
 from . import camera_kernels as ck
+from .parts import in_parts
 
 
 @dataclass
@@ -35,16 +37,31 @@ def seen_in(
     bust: Bust,
     tolerance: float,
     top_layer: float,
+    parts: int = 1,
+    pool: Executor | None = None,
 ) -> Seen:
-    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`."""
+    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`;
+    the per-point loops in `parts` slices on `pool` (`parts.in_parts`), the z-buffer,
+    which every strand writes, in one."""
     m, p = strands.shape[:2]
     px = np.empty((m, p, 2))
     depth = np.empty((m, p))
-    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+
+    def project(lo: int, hi: int) -> None:
+        ck.project_points(strands[lo:hi], cam, FOCAL_PX, IMAGE_SIZE / 2, px[lo:hi], depth[lo:hi])
+
+    in_parts(m, parts, project, pool)
     zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
     scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
     ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
     visible, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    ck.visible_points(strands, px, depth, zbuf, cam, ell, tolerance, top_layer, visible, top)
+
+    def classify(lo: int, hi: int) -> None:
+        ck.visible_points(
+            strands[lo:hi], px[lo:hi], depth[lo:hi], zbuf, cam, ell, tolerance, top_layer,
+            visible[lo:hi], top[lo:hi],
+        )  # fmt: skip
+
+    in_parts(m, parts, classify, pool)
     return Seen(px, depth, zbuf, visible, top)

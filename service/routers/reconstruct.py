@@ -103,17 +103,17 @@ async def reconstruct(
         (out,) = await run_jobs(runtime, [StrandJob(image=prepared.image, grid=grid)], ticket)
         return out, time.perf_counter() - t_queue
 
-    if estimate:
+    if fit or estimate:  # what the fitting reads of the input alone, beside the network
         (out, t_model), _ = await together(
             model(),
             in_thread(
-                ticket, prepare.estimate_label_view, prepared, runtime.model.bust,
+                ticket, prepare.fit_ahead, prepared, runtime.model.bust, estimate, fit,
                 pool=runtime.stages, stage="preprocess",
             ),
         )  # fmt: skip
     else:
         out, t_model = await model()
-    target = deliver.FitTarget(prepared.image, prepared.view) if fit else None
+    target = deliver.FitTarget(prepared.image, prepared.view, prepared.region) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
         pool=runtime.stages, stage="reconstruct",

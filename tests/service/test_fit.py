@@ -98,19 +98,36 @@ def test_mirrored_input_turns_the_sweep(hair):
     assert np.median(tips[front]) < np.median(unfitted[front]) - 0.02
 
 
+def _screened(steps, target, weight):
+    from service.reconstruct.field_kernels import screened_factors, screened_solve
+
+    n = len(steps)
+    cp, inv, out = np.empty(n), np.empty(n), np.empty((n, 2))
+    screened_factors(weight, n, cp, inv)
+    screened_solve(0.0, 0.0, steps, target, n, weight, out, cp, inv, np.empty(n))
+    return out
+
+
 def test_screened_path_balances_steps_against_the_prediction():
     """`screened_solve`: a light tether follows the steps, a heavy one the prediction."""
-    from service.reconstruct.field_kernels import screened_solve
-
     steps = np.tile([1.0, 0.0], (5, 1))  # the field says: along columns
     target = np.stack([np.zeros(5), np.arange(1.0, 6.0)], axis=1)  # predicted: along rows
-    out = np.empty((5, 2))
-    screened_solve(0.0, 0.0, steps, target, 5, 1e-6, out, np.empty(5), np.empty(5))
-    np.testing.assert_allclose(out, np.cumsum(steps, axis=0), atol=1e-3)
-    screened_solve(0.0, 0.0, steps, target, 5, 1e6, out, np.empty(5), np.empty(5))
-    np.testing.assert_allclose(out, target, atol=1e-3)
-    screened_solve(0.0, 0.0, steps, target, 5, 0.05, out, np.empty(5), np.empty(5))
+    np.testing.assert_allclose(_screened(steps, target, 1e-6), np.cumsum(steps, axis=0), atol=1e-3)
+    np.testing.assert_allclose(_screened(steps, target, 1e6), target, atol=1e-3)
+    out = _screened(steps, target, 0.05)
     assert 0.5 < out[-1, 0] < 4.5 and 0.5 < out[-1, 1] < 4.5  # in between
+
+
+@pytest.mark.parametrize("n", [1, 2, 7])
+def test_screened_solve_is_the_least_squares_path(n):
+    """The factored solve against the normal equations written out: the path x_1..x_n
+    minimising Σ |x_k − x_k−1 − d_k−1|² + w Σ |x_k − t_k|² (x_0 = 0)."""
+    rng = np.random.default_rng(n)
+    steps, target, w = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), 0.3
+    diff = np.eye(n) - np.eye(n, k=-1)  # row k: x_k − x_k−1
+    a = diff.T @ diff + w * np.eye(n)
+    expected = np.linalg.solve(a, diff.T @ steps + w * target)
+    np.testing.assert_allclose(_screened(steps, target, w), expected, atol=1e-9)
 
 
 def test_untouched_trace_keeps_the_prediction_point_for_point(hair):
@@ -345,3 +362,23 @@ def test_a_strand_pushed_at_two_points_bends_out_as_one_arc():
     spikes = bent(pushed=False)
     assert spikes[40] == spikes[50] == np.float32(0.01) and spikes[45] < 0.8 * 0.01
     assert spikes[0] == 0.0  # the root stays
+
+
+def test_the_fit_cut_over_threads_is_the_serial_fit(hair):
+    """The guides' loops in two slices on a pool, and the region computed ahead, give the
+    serial fit's change bit for bit (slices write disjoint rows; the z-buffers see all)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from service.reconstruct.region import Region
+
+    strands, cells = hair
+    image = _mirror(_input(strands))
+    params = fit.FitParams()
+    plan = fit.plan_guides(32, 32, cells, params)
+    serial = fit.change(plan, strands, image, VIEW, BUST, params)
+    assert serial.moved > 100
+    with ThreadPoolExecutor(2) as pool:
+        cut = fit.change(plan, strands, image, VIEW, BUST, params, Region.of(image), 2, pool)
+    np.testing.assert_array_equal(cut.cells, serial.cells)
+    np.testing.assert_array_equal(cut.grid, serial.grid)
+    assert cut.traced == serial.traced
