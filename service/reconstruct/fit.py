@@ -51,7 +51,11 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
    than `pull_margin` + `pull_slack` px inside the region's edge go out to it (`to_outline`).
 
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
-Its cost is in docs/BENCHMARKS.md (bench/fit.py).
+
+What depends on the input alone (the region, its field and nearest pixels: `region`) the
+service computes beside the network; the loops over guides run in pieces on a thread per
+core (`parts`: the seen guides, most of the work, lie together on the scalp grid). Its
+cost is in docs/BENCHMARKS.md (bench/fit.py).
 """
 
 from __future__ import annotations

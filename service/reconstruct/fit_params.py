@@ -17,7 +17,7 @@ class FitParams:
     extend_max: float = 0.10
     min_length: float = 0.01
     screen: float = 0.001  # > 0: traced paths stay near the prediction; 0: integrated
-    screen_passes: int = 2
+    screen_passes: int = 1  # a second read changed nothing on validation (docs/BENCHMARKS.md)
     shorten: bool = False  # True: a strand leaving the region ends there
     max_extra_steps: int = 200
     max_deviation_deg: float = 0.0  # 0: each traced step takes the field's direction

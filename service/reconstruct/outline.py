@@ -13,7 +13,7 @@ from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
 from . import camera_kernels as ck
 from . import outline_kernels as ok
 from .fit_params import FitParams
-from .parts import in_parts
+from .parts import UNEVEN, in_parts
 from .refine import gaussian_weights
 from .region import Region
 
@@ -89,5 +89,5 @@ def to_outline(
             strands[lo:hi], strand, point, target, pushed, count, pull_k, push_k, out[lo:hi]
         )
 
-    in_parts(m, parts, run, pool)
+    in_parts(m, parts, run, pool, pieces=UNEVEN * parts)
     return out

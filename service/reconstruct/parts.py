@@ -1,13 +1,18 @@
 """One compiled loop over strands cut into slices that run side by side: the kernels
-release the GIL, so a slice per core runs at once (refinement's large counts, the
+release the GIL, so a thread per core runs at once (refinement's large counts, the
 fitting's guides)."""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from concurrent.futures import Executor, ThreadPoolExecutor
 
 import numpy as np
+
+# pieces a thread for uneven work: the fitting's seen strands, most of its work, lie
+# together on the scalp grid, so one slice a thread would leave one of them most of it
+UNEVEN = 4
 
 
 def in_parts(
@@ -16,50 +21,45 @@ def in_parts(
     run: Callable[[int, int], None],
     pool: Executor | None = None,
     own_pool: bool = False,
-    cost: np.ndarray | None = None,
+    pieces: int | None = None,
 ) -> None:
-    """`run(lo, hi)` over `parts` contiguous slices of range(n): the first in the calling
-    thread, the others on `pool` (None: a pool made for this call with `own_pool`, else
-    the slices run one after the other here). Returns when every slice has; the first
-    failure is raised, after the others have ended (they write into shared arrays).
+    """`run(lo, hi)` over contiguous slices of range(n) by `parts` threads: the calling
+    one and parts − 1 of `pool` (None: a pool made for this call with `own_pool`, else
+    all of it runs here as one slice). Returns when every slice has; the first failure
+    is raised, after the others have ended (they write into shared arrays).
 
-    cost : (n,) float, each item's work: the slices take equal shares of it (None: of
-        the items). The fitting's seen strands lie together on the scalp grid, so equal
-        counts leave one thread most of the tracing."""
+    pieces : how many slices (default: one a thread); each thread takes the next one
+        left as it finishes one, so uneven work evens out (`UNEVEN` a thread).
+    """
     parts = max(1, min(parts, n))
     if parts == 1 or (pool is None and not own_pool):
         run(0, n)
         return
-    edges = slice_edges(n, parts, cost)
+    edges = np.linspace(0, n, max(parts, min(pieces or parts, n)) + 1).astype(int)
+    left = iter(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+    lock = threading.Lock()
+
+    def work() -> None:
+        while True:
+            with lock:
+                piece = next(left, None)
+            if piece is None:
+                return
+            run(*piece)
+
     own = ThreadPoolExecutor(parts - 1, thread_name_prefix="parts") if pool is None else None
     runner = pool if pool is not None else own
     try:
-        slices = zip(edges[1:-1], edges[2:], strict=True)
-        rest = [runner.submit(run, int(lo), int(hi)) for lo, hi in slices]
+        rest = [runner.submit(work) for _ in range(parts - 1)]
         try:
-            run(0, int(edges[1]))
-        finally:
-            failures = [f.exception() for f in rest]
+            work()
+        finally:  # every piece is taken: a pool thread that has not started finds none
+            for f in rest:
+                f.cancel()
+            failures = [f.exception() for f in rest if not f.cancelled()]
         for exc in failures:
             if exc is not None:
                 raise exc
     finally:
         if own is not None:
             own.shutdown(wait=True)
-
-
-def slice_edges(n: int, parts: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """(parts + 1,) int edges of `parts` contiguous slices of range(n), none empty, that
-    share `cost` ((n,) float ≥ 0; None: the count) as evenly as whole items allow."""
-    if cost is None or not np.sum(cost) > 0:
-        return np.linspace(0, n, parts + 1).astype(int)
-    total = np.cumsum(cost, dtype=np.float64)
-    edges = [0]
-    for k in range(1, parts):
-        share = total[-1] * k / parts
-        cut = int(np.searchsorted(total, share))  # the item whose cost crosses the share
-        if cut < n - 1 and total[cut] - share < share - (total[cut - 1] if cut else 0.0):
-            cut += 1  # it goes to this slice when that lands nearer the share
-        edges.append(min(max(cut, edges[-1] + 1), n - (parts - k)))  # none empty
-    edges.append(n)
-    return np.asarray(edges)

@@ -13,7 +13,7 @@ from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
 
 from . import trace_kernels as tk
 from .fit_params import FitParams
-from .parts import in_parts
+from .parts import UNEVEN, in_parts
 from .region import Region
 from .visibility import seen_in
 
@@ -54,5 +54,5 @@ def trace(
             params.screen, params.screen_passes, fitted[lo:hi], traced[lo:hi],
         )  # fmt: skip
 
-    in_parts(m, parts, run, pool, cost=v.visible.sum(axis=1) + 1.0)  # traced: seen points
+    in_parts(m, parts, run, pool, pieces=UNEVEN * parts)
     return fitted, traced
