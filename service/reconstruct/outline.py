@@ -49,11 +49,7 @@ def to_outline(
     m, p = strands.shape[:2]
     cam = camera_matrix(view)
     px, depth = np.empty((m, p, 2)), np.empty((m, p))
-
-    def project(lo: int, hi: int) -> None:
-        ck.project_points(strands[lo:hi], cam, FOCAL_PX, IMAGE_SIZE / 2, px[lo:hi], depth[lo:hi])
-
-    in_parts(m, parts, project, pool)
+    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
     hc, hr, out_dist = region.to_hair
     ec, er, in_dist = region.to_edge
     rim = np.zeros(region.hair.shape, np.bool_)

@@ -24,10 +24,10 @@ def nearest_pixel(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     dist, labels = cv2.distanceTransformWithLabels(
         (~mask).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
     )
-    rows, cols = np.nonzero(mask)  # labels number the zero (mask) pixels in raster order
-    centres = np.float32(0.5) + np.stack([cols, rows]).astype(np.float32)
-    nearest = centres[:, labels - 1]
-    return nearest[0], nearest[1], dist
+    # labels number the zero (mask) pixels in raster order
+    row, col = np.divmod(np.flatnonzero(mask).astype(np.int32)[labels - 1], mask.shape[1])
+    half = np.float32(0.5)
+    return col.astype(np.float32) + half, row.astype(np.float32) + half, dist
 
 
 @dataclass(frozen=True)

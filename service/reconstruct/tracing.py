@@ -15,7 +15,7 @@ from . import trace_kernels as tk
 from .fit_params import FitParams
 from .parts import UNEVEN, in_parts
 from .region import Region
-from .visibility import seen_in
+from .visibility import drawn
 
 
 def trace(
@@ -36,16 +36,17 @@ def trace(
     m = len(guides)
     dev = math.radians(params.max_deviation_deg)
     cam = camera_matrix(view)
-    v = seen_in(guides, cam, bust, params.tolerance, params.top_layer, parts, pool)
+    v = drawn(guides, cam)
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
     if params.extend_over_strands:
         covered = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.bool_)
     else:  # what the predicted strands cover, gaps between neighbours closed
-        drawn = np.isfinite(v.zbuf).astype(np.uint8)
-        covered = cv2.morphologyEx(drawn, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
+        covered = np.isfinite(v.zbuf).astype(np.uint8)
+        covered = cv2.morphologyEx(covered, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
 
-    def run(lo: int, hi: int) -> None:
+    def run(lo: int, hi: int) -> None:  # a strand's tracing reads only its own visibility
+        v.classify(guides, cam, bust, params.tolerance, params.top_layer, lo, hi)
         tk.trace_strands(
             guides[lo:hi], v.px[lo:hi], v.depth[lo:hi], v.visible[lo:hi], v.top[lo:hi],
             region.cos_phi, region.sin_phi, region.hair, cam, FOCAL_PX, IMAGE_SIZE / 2,

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +11,6 @@ from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE
 
 from . import camera_kernels as ck
-from .parts import in_parts
 
 
 @dataclass
@@ -22,6 +20,7 @@ class Seen:
     px : (m, p, 2) float64 pixels; depth : (m, p) float64 camera depth, metres
     zbuf : (S, S) float64 nearest hair depth (inf where none)
     visible : (m, p) bool SPEC §4 visibility (`tolerance`); top : (m, p) bool top layer
+    (both filled by `classify`)
     """
 
     px: np.ndarray
@@ -30,38 +29,44 @@ class Seen:
     visible: np.ndarray
     top: np.ndarray
 
+    def classify(
+        self,
+        strands: np.ndarray,
+        cam: np.ndarray,
+        bust: Bust,
+        tolerance: float,
+        top_layer: float,
+        lo: int = 0,
+        hi: int | None = None,
+    ) -> None:
+        """Fill visible and top for strands lo:hi (each row reads the whole z-buffer only,
+        so slices can run side by side)."""
+        hi = len(strands) if hi is None else hi
+        ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+        ck.visible_points(
+            strands[lo:hi], self.px[lo:hi], self.depth[lo:hi], self.zbuf, cam, ell,
+            tolerance, top_layer, self.visible[lo:hi], self.top[lo:hi],
+        )  # fmt: skip
 
-def seen_in(
-    strands: np.ndarray,
-    cam: np.ndarray,
-    bust: Bust,
-    tolerance: float,
-    top_layer: float,
-    parts: int = 1,
-    pool: Executor | None = None,
-) -> Seen:
-    """Project and z-buffer (m, p, 3) float32 strands through the camera matrix `cam`;
-    the per-point loops in `parts` slices on `pool` (`parts.in_parts`), the z-buffer,
-    which every strand writes, in one."""
+
+def drawn(strands: np.ndarray, cam: np.ndarray) -> Seen:
+    """(m, p, 3) float32 strands projected through the camera matrix `cam` and
+    z-buffered; visible and top are left for `Seen.classify`."""
     m, p = strands.shape[:2]
     px = np.empty((m, p, 2))
     depth = np.empty((m, p))
-
-    def project(lo: int, hi: int) -> None:
-        ck.project_points(strands[lo:hi], cam, FOCAL_PX, IMAGE_SIZE / 2, px[lo:hi], depth[lo:hi])
-
-    in_parts(m, parts, project, pool)
+    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
     zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
     scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
     ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
-    visible, top = np.empty((m, p), np.bool_), np.empty((m, p), np.bool_)
-    ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
+    return Seen(px, depth, zbuf, np.empty((m, p), np.bool_), np.empty((m, p), np.bool_))
 
-    def classify(lo: int, hi: int) -> None:
-        ck.visible_points(
-            strands[lo:hi], px[lo:hi], depth[lo:hi], zbuf, cam, ell, tolerance, top_layer,
-            visible[lo:hi], top[lo:hi],
-        )  # fmt: skip
 
-    in_parts(m, parts, classify, pool)
-    return Seen(px, depth, zbuf, visible, top)
+def seen_in(
+    strands: np.ndarray, cam: np.ndarray, bust: Bust, tolerance: float, top_layer: float
+) -> Seen:
+    """Project, z-buffer and classify (m, p, 3) float32 strands (`drawn`, then
+    `Seen.classify`)."""
+    seen = drawn(strands, cam)
+    seen.classify(strands, cam, bust, tolerance, top_layer)
+    return seen

@@ -382,3 +382,21 @@ def test_the_fit_cut_over_threads_is_the_serial_fit(hair):
     np.testing.assert_array_equal(cut.cells, serial.cells)
     np.testing.assert_array_equal(cut.grid, serial.grid)
     assert cut.traced == serial.traced
+
+
+def test_nearest_pixel_is_the_nearest_mask_pixel_centre():
+    """`region.nearest_pixel` against brute force on a small random mask (OpenCV's 5×5
+    distance is within 2% of the Euclidean one), and on an empty mask."""
+    from service.reconstruct.region import nearest_pixel
+
+    mask = np.random.default_rng(3).random((24, 32)) < 0.05
+    col, row, dist = nearest_pixel(mask)
+    rows, cols = np.nonzero(mask)
+    yy, xx = np.mgrid[:24, :32]
+    d = np.hypot(yy[..., None] - rows, xx[..., None] - cols)  # (24, 32, k)
+    np.testing.assert_allclose(dist, d.min(-1), rtol=0.02, atol=1e-6)
+    picked = np.hypot(yy + 0.5 - row, xx + 0.5 - col)  # the distance to the centre given
+    np.testing.assert_allclose(picked, d.min(-1), rtol=0.02, atol=1e-6)
+    assert (col[mask] == xx[mask] + 0.5).all() and (row[mask] == yy[mask] + 0.5).all()
+    empty = nearest_pixel(np.zeros((4, 4), bool))
+    assert np.isnan(empty[0]).all() and np.isinf(empty[2]).all()
