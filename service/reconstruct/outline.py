@@ -16,6 +16,7 @@ from .fit_params import FitParams
 from .parts import UNEVEN, in_parts
 from .refine import gaussian_weights
 from .region import Region
+from .visibility import zbuffer
 
 
 def _push_kernel(sigma: float) -> np.ndarray:
@@ -54,9 +55,7 @@ def to_outline(
     ec, er, in_dist = region.to_edge
     rim = np.zeros(region.hair.shape, np.bool_)
     if params.push_max > 0:  # the answer's own outline: where its drawn strands end
-        zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
-        scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-        ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
+        zbuf = zbuffer(px, depth, parts, pool)
         drawn = cv2.morphologyEx(
             np.isfinite(zbuf).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)
         )

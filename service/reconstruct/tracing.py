@@ -36,7 +36,7 @@ def trace(
     m = len(guides)
     dev = math.radians(params.max_deviation_deg)
     cam = camera_matrix(view)
-    v = drawn(guides, cam)
+    v = drawn(guides, cam, parts, pool)
     fitted = np.zeros_like(guides)
     traced = np.empty(m, np.bool_)
     if params.extend_over_strands:

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +13,7 @@ from hairnet.bust import Bust
 from hairnet.camera import FOCAL_PX, IMAGE_SIZE
 
 from . import camera_kernels as ck
+from .parts import in_parts
 
 
 @dataclass
@@ -49,16 +52,36 @@ class Seen:
         )  # fmt: skip
 
 
-def drawn(strands: np.ndarray, cam: np.ndarray) -> Seen:
+def zbuffer(
+    px: np.ndarray, depth: np.ndarray, parts: int = 1, pool: Executor | None = None
+) -> np.ndarray:
+    """(S, S) float64 the nearest depth of the projected polylines (segments sampled every
+    pixel; inf where none): `parts` slices of them drawn side by side into buffers of
+    their own, merged by the minimum, which is the one buffer's bit for bit."""
+    buffers: list[np.ndarray] = []
+    lock = threading.Lock()
+
+    def run(lo: int, hi: int) -> None:
+        zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
+        unused = np.empty((2, IMAGE_SIZE, IMAGE_SIZE), np.float32)  # the segments' vectors
+        ck.rasterise(px[lo:hi], depth[lo:hi], 1.0, zbuf, unused[0], unused[1])
+        with lock:
+            buffers.append(zbuf)
+
+    in_parts(len(px), parts, run, pool)
+    return buffers[0] if len(buffers) == 1 else np.minimum.reduce(buffers)
+
+
+def drawn(
+    strands: np.ndarray, cam: np.ndarray, parts: int = 1, pool: Executor | None = None
+) -> Seen:
     """(m, p, 3) float32 strands projected through the camera matrix `cam` and
-    z-buffered; visible and top are left for `Seen.classify`."""
+    z-buffered (`zbuffer`); visible and top are left for `Seen.classify`."""
     m, p = strands.shape[:2]
     px = np.empty((m, p, 2))
     depth = np.empty((m, p))
     ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
-    zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
-    scratch = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
-    ck.rasterise(px, depth, 1.0, zbuf, scratch, scratch.copy())
+    zbuf = zbuffer(px, depth, parts, pool)
     return Seen(px, depth, zbuf, np.empty((m, p), np.bool_), np.empty((m, p), np.bool_))
 
 
