@@ -22,7 +22,7 @@ def _meta(folder: str | None) -> dict:
     return meta
 
 
-HARDWARE = "2 CPU cores (Intel Xeon, AVX-512/AMX), PyTorch CPU, shared with other work"
+HARDWARE = "2 CPU cores (Intel Xeon or AMD EPYC, AVX-512), PyTorch CPU, shared with other work"
 
 
 def data_source(meta: dict) -> str:
