@@ -16,7 +16,7 @@ from .fit_params import FitParams
 from .parts import UNEVEN, in_parts
 from .refine import gaussian_weights
 from .region import Region
-from .visibility import zbuffer
+from .visibility import project, zbuffer
 
 
 def _push_kernel(sigma: float) -> np.ndarray:
@@ -49,8 +49,7 @@ def to_outline(
     """
     m, p = strands.shape[:2]
     cam = camera_matrix(view)
-    px, depth = np.empty((m, p, 2)), np.empty((m, p))
-    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    px, depth = project(strands, cam)
     hc, hr, out_dist = region.to_hair
     ec, er, in_dist = region.to_edge
     rim = np.zeros(region.hair.shape, np.bool_)

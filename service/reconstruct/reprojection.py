@@ -8,11 +8,11 @@ import numpy as np
 
 from hairnet import orientation
 from hairnet.bust import Bust
-from hairnet.camera import FOCAL_PX, IMAGE_SIZE, View, camera_matrix
+from hairnet.camera import IMAGE_SIZE, View, camera_matrix
 
 from . import camera_kernels as ck
 from .fit_params import FitParams
-from .visibility import seen_in
+from .visibility import project, seen_in
 
 
 def render_hair(
@@ -28,10 +28,7 @@ def render_hair(
     from hairnet.render import body_depth
 
     strands = np.ascontiguousarray(strands, np.float32)
-    n, p = strands.shape[:2]
-    px = np.empty((n, p, 2))
-    depth = np.empty((n, p))
-    ck.project_points(strands, camera_matrix(view), FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    px, depth = project(strands, camera_matrix(view))
     zbuf = np.full((IMAGE_SIZE, IMAGE_SIZE), np.inf)
     dcol = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.float32)
     drow = np.zeros_like(dcol)

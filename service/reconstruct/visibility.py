@@ -52,6 +52,15 @@ class Seen:
         )  # fmt: skip
 
 
+def project(strands: np.ndarray, cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m, p, 3) float32 strands through the camera matrix `cam`: pixels (m, p, 2) and
+    camera depth (m, p), float64."""
+    m, p = strands.shape[:2]
+    px, depth = np.empty((m, p, 2)), np.empty((m, p))
+    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    return px, depth
+
+
 def zbuffer(
     px: np.ndarray, depth: np.ndarray, parts: int = 1, pool: Executor | None = None
 ) -> np.ndarray:
@@ -77,12 +86,9 @@ def drawn(
 ) -> Seen:
     """(m, p, 3) float32 strands projected through the camera matrix `cam` and
     z-buffered (`zbuffer`); visible and top are left for `Seen.classify`."""
-    m, p = strands.shape[:2]
-    px = np.empty((m, p, 2))
-    depth = np.empty((m, p))
-    ck.project_points(strands, cam, FOCAL_PX, IMAGE_SIZE / 2, px, depth)
+    px, depth = project(strands, cam)
     zbuf = zbuffer(px, depth, parts, pool)
-    return Seen(px, depth, zbuf, np.empty((m, p), np.bool_), np.empty((m, p), np.bool_))
+    return Seen(px, depth, zbuf, np.empty(depth.shape, np.bool_), np.empty(depth.shape, np.bool_))
 
 
 def seen_in(
