@@ -5,7 +5,10 @@ balancer. Mid-run one replica is killed (SIGKILL) and, 2 s later, another is sto
 SIGTERM; both are started again, and the load goes on until they serve again. Checked:
 
 - every request gets 200, or 503 with Retry-After; none fails in transport, none takes
-  longer than the request deadline (HAIRNET_REQUEST_TIMEOUT_S);
+  longer than the request deadline (HAIRNET_REQUEST_TIMEOUT_S); a request whose
+  keep-alive connection nginx closed before reading it (nginx's reload does that to idle
+  connections) is sent once more, as a client may, and counts by its second answer, while
+  one that nginx had read (its access log) and then broke is lost;
 - the requests cut off by the SIGKILL were retried by the load balancer (nginx's log of
   upstream attempts, joined on X-Request-Id);
 - the SIGTERM'd replica answered every request it had begun before the signal (none of its
@@ -252,6 +255,10 @@ class Result:
     status: int | str  # an HTTP status, or the transport error's name
     retry_after: str | None = None
     strands: str | None = None
+    # set when the first attempt's connection was closed before any answer and the request
+    # was sent again (id = first_id + "-again"): the first attempt's id and error
+    first_id: str | None = None
+    first_error: str | None = None
 
 
 @dataclass
@@ -267,6 +274,24 @@ class Load:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def one(self, client: httpx.Client, rid: str) -> Result:
+        """One request; sent once more when its connection closed before any answer.
+
+        nginx closes its idle keep-alive connections when it reloads (on a replica's new
+        address); a request written onto one as it closes is never read. HTTP lets a client
+        send such a request again when it knows it is safe (RFC 9110 §9.2.2), and both
+        POSTs are (docs/SERVICE.md). Whether nginx really never read it is checked on its
+        access log afterwards (`fault_test`).
+        """
+        result = self.attempt(client, rid)
+        if result.status in ("RemoteProtocolError", "ReadError", "WriteError"):
+            again = self.attempt(client, rid + "-again")
+            again.phase, again.t0 = result.phase, result.t0
+            again.latency = time.time() - result.t0
+            again.first_id, again.first_error = rid, result.status
+            return again
+        return result
+
+    def attempt(self, client: httpx.Client, rid: str) -> Result:
         phase, t0 = self.phase, time.time()
         try:
             r = client.post(
@@ -456,6 +481,15 @@ def fault_test(replicas, lb_url: str, access_log, args) -> int:
     time.sleep(0.5)
     logged = read_access_log(access_log())
     missing = [r.id for r in results if r.id not in logged and isinstance(r.status, int)]
+    # a first attempt that nginx logged was read by it, then broken: lost
+    sent_again = [r for r in results if r.first_id]
+    broken_read = [r for r in sent_again if r.first_id in logged]
+    log(
+        f"connections closed before any answer, the request sent again: {len(sent_again)} "
+        f"({', '.join(sorted({r.first_error for r in sent_again})) or 'none'}); of their first "
+        f"attempts nginx had read {len(broken_read)} (a reload closes idle keep-alive "
+        f"connections unread)"
+    )
     t_kill, t_term, t_exit = facts["t_kill"], facts["t_term"], facts["t_exit"]
     retried = 0
     at_a = {"cut off": 0, "refused": 0}  # the SIGKILL'd replica, from its kill on
@@ -525,6 +559,11 @@ def fault_test(replicas, lb_url: str, access_log, args) -> int:
         failures.append(f"{totals['bad_count']} answers without 1000 strands")
     if lost_b:
         failures.append(f"{lost_b} requests in flight at {b.name} at its SIGTERM were broken")
+    if broken_read:
+        failures.append(
+            f"{len(broken_read)} requests read by nginx were broken before an answer: "
+            + ", ".join(r.first_id for r in broken_read[:5])
+        )
     if missing:
         failures.append(f"{len(missing)} answered requests are missing from nginx's log")
     for phase in ("before", "during", "after"):
