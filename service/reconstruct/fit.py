@@ -49,6 +49,8 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
    than `pull_slack` px outside the region on any layer, not hidden by the bust, go to
    `pull_margin` px inside the nearest hair pixel at their depth; outline points more
    than `pull_margin` + `pull_slack` px inside the region's edge go out to it (`to_outline`).
+   With `retrace` steps 3 and 5 run once more on the result, so that the outline's bends
+   follow the field again (off by default: it costs most of the stage again).
 
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
 
@@ -211,6 +213,10 @@ def change(
     if params.pull_sigma >= 0:  # every guide, traced or not (a hidden layer shows too)
         fitted = np.where(traced[:, None, None], fitted, base)
         fitted = to_outline(fitted, region, view, bust, params, parts, pool)
+        if params.retrace:  # the outline's bends follow the field again
+            again, seen = trace(fitted, region, view, bust, params, parts, pool)
+            fitted = np.where(seen[:, None, None], again, fitted)
+            fitted = to_outline(fitted, region, view, bust, params, parts, pool)
         traced |= (fitted != base).any(axis=(1, 2))
     if not traced.any():
         return none

@@ -30,6 +30,7 @@ class FitParams:
     pull_bust_margin: float = 0.005
     extend_over_strands: bool = False  # True: extensions run on over covered hair too
     smooth_traced: bool = False
+    retrace: bool = False  # True: traced and drawn to the outline twice (flow for time)
     blend_sigma: float = 1.0
     blend_radius: int = 2
     direct_side: int = 48

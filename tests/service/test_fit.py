@@ -98,6 +98,25 @@ def test_mirrored_input_turns_the_sweep(hair):
     assert np.median(tips[front]) < np.median(unfitted[front]) - 0.02
 
 
+def test_retrace_follows_a_mirrored_field_further(hair):
+    """One pass leaves the outline's bends and the far turns of a mirrored sweep off the
+    field; `retrace` traces and draws to the outline once more."""
+    from service.reconstruct.fit_params import FitParams
+
+    strands, cells = hair
+    mirrored = _mirror(_input(strands))
+    errors = []
+    for retrace in (False, True):
+        s = fit.fit_strands(
+            strands, 32, 32, cells, mirrored, VIEW, BUST, FitParams(retrace=retrace)
+        )
+        answer = refine.reconstruct(
+            s - s[:, :1], np.zeros(s.shape[:2], np.float32), s[:, 0], BUST, refine.RefineParams()
+        )
+        errors.append(rp.reprojection(answer, mirrored, VIEW, BUST)["orientation_deg"])
+    assert errors[1] < errors[0] - 5, errors
+
+
 def _screened(steps, target, weight):
     from service.reconstruct.field_kernels import screened_factors, screened_solve
 
