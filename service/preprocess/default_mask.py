@@ -143,24 +143,46 @@ def default_hair(
 
 
 def _finish(hair, anchor, person, geometry, n, person_p, extra) -> HairMaskResult:
-    """Connected to the anchor, small holes filled, edge softened (σ ≈ N/512 px)."""
-    hair = _keep_connected_to(hair, anchor, min_area=max(16, int(0.002 * n * n)))
+    """Connected to the anchor, small holes filled, edge softened (σ ≈ N/512 px).
+
+    Below the chin the connection must be more than a thin bridge: hair that falls onto
+    the chest comes down in locks, while a dark zip or seam that touches a hair-coloured
+    collar is a line a pixel or two wide.
+    """
+    below_chin = geometry.along_up(n) < 0
+    hair = _keep_connected_to(
+        hair, anchor, min_area=max(16, int(0.002 * n * n)), thin_cut=below_chin
+    )
     hair = _fill_holes(hair, max_area=int(0.02 * geometry.height**2))
     soft = cv2.GaussianBlur(hair.astype(np.float32), (0, 0), max(0.6, n / 512))
     soft = np.where(person | hair, soft, 0.0).astype(np.float32)
     return HairMaskResult(soft, "default", person_p, extra)
 
 
-def _keep_connected_to(mask: np.ndarray, anchor: np.ndarray, min_area: int) -> np.ndarray:
-    """Connected components of `mask` that touch `anchor` and have ≥ min_area px."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+def _keep_connected_to(
+    mask: np.ndarray, anchor: np.ndarray, min_area: int, thin_cut: np.ndarray | None = None
+) -> np.ndarray:
+    """Connected components of `mask` that touch `anchor` and have ≥ min_area px.
+
+    thin_cut : (N, N) bool where parts joined only through 1–2 px wide bridges are not
+        connected (the mask eroded by 3×3 there for the connection, then grown back by
+        the same 3×3 within the mask)
+    """
+    joined = mask
+    if thin_cut is not None:
+        k = np.ones((3, 3), np.uint8)
+        joined = np.where(thin_cut, cv2.erode(mask.astype(np.uint8), k) > 0, mask)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(joined.astype(np.uint8), 8)
     if count <= 1:
-        return mask
+        return joined
     touched = np.zeros(count, bool)
-    touched[np.unique(labels[anchor])] = True
+    touched[np.unique(labels[anchor & joined])] = True
     touched[0] = False
     big = stats[:, cv2.CC_STAT_AREA] >= min_area
-    return (touched & big)[labels]
+    kept = (touched & big)[labels]
+    if thin_cut is not None:
+        kept = (cv2.dilate(kept.astype(np.uint8), k) > 0) & mask
+    return kept
 
 
 def _fill_holes(mask: np.ndarray, max_area: int) -> np.ndarray:

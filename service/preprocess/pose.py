@@ -32,21 +32,24 @@ from hairnet.camera import CAMERA_Z, HEAD_DROP, View, project
 # 3D positions of face-mesh landmarks on the bust, SPEC world frame, metres.
 # Measured with the shipped face-mesh model (its 3D output) on the two frontal test
 # portraits, averaged and made left/right symmetric, scaled to a 9.0 cm outer-eye-corner
-# distance (adult mean) and placed with the nasion (168) at (0, 1.765, 0.100): eye level
-# ~12 cm below the top of the SPEC scalp (y 1.88), forehead and nasion on the front of the
-# bust's cranium. Mouth corners are left out: they move with the expression.
+# distance (adult mean) and placed with the nasion (168) at (0, 1.773, 0.100): 10.7 cm
+# below the top of the SPEC scalp (y 1.88), about what adult head height (vertex–gnathion,
+# ~22 cm) less face height (nasion–gnathion, ~11 cm) leaves; forehead and nasion on
+# the front of the bust's cranium. (At 11.5 cm, the first placement, the scalp of both
+# portraits was drawn above their hair: docs/BENCHMARKS.md.) Mouth corners are left out:
+# they move with the expression.
 FACE_POINTS: dict[int, tuple[float, float, float]] = {
-    33: (-0.0450, 1.7583, 0.0793),  # right eye, outer corner
-    263: (0.0450, 1.7583, 0.0793),  # left eye, outer corner
-    133: (-0.0172, 1.7573, 0.0846),  # right eye, inner corner
-    362: (0.0172, 1.7573, 0.0846),  # left eye, inner corner
-    168: (0.0, 1.7650, 0.1000),  # nasion (between the eyes)
-    1: (0.0, 1.7250, 0.1246),  # nose tip
-    2: (0.0, 1.7182, 0.1096),  # below the nose
-    152: (0.0, 1.6547, 0.0925),  # chin
-    10: (0.0, 1.8050, 0.0925),  # top of the face oval (forehead)
-    234: (-0.0655, 1.7344, 0.0287),  # right side of the face
-    454: (0.0655, 1.7344, 0.0287),  # left side of the face
+    33: (-0.0450, 1.7663, 0.0793),  # right eye, outer corner
+    263: (0.0450, 1.7663, 0.0793),  # left eye, outer corner
+    133: (-0.0172, 1.7653, 0.0846),  # right eye, inner corner
+    362: (0.0172, 1.7653, 0.0846),  # left eye, inner corner
+    168: (0.0, 1.7730, 0.1000),  # nasion (between the eyes)
+    1: (0.0, 1.7330, 0.1246),  # nose tip
+    2: (0.0, 1.7262, 0.1096),  # below the nose
+    152: (0.0, 1.6627, 0.0925),  # chin
+    10: (0.0, 1.8130, 0.0925),  # top of the face oval (forehead)
+    234: (-0.0655, 1.7424, 0.0287),  # right side of the face
+    454: (0.0655, 1.7424, 0.0287),  # left side of the face
 }
 PNP_INDICES = tuple(FACE_POINTS)
 

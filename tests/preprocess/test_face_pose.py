@@ -168,3 +168,19 @@ def test_hair_sits_on_the_bust_head(astronaut_result):
     assert abs(top_hair - px[0, 1]) < 10
     cols = np.nonzero(label[top_hair + 10] == 1.0)[0]
     assert abs(cols.mean() - px[0, 0]) < 12  # and centred over it
+
+
+def test_the_crown_is_drawn_under_the_hair(astronaut_result):
+    """The bust's crown roots (y > 1.80 m) projected in the pose's view fall on the
+    astronaut's hair region: the face sits on the bust at an adult's height below the
+    vertex (`pose.FACE_POINTS`; at the first placement, 8 mm lower, 10 % lay above it)."""
+    from hairnet.bust import Bust
+    from hairnet.scalp import grid_scalp
+
+    scalp = grid_scalp(bust=Bust())
+    roots = scalp.roots.reshape(-1, 3)[scalp.mask.reshape(-1)]
+    crown = roots[roots[:, 1] > 1.80].astype(np.float64)
+    px, _ = project(crown, astronaut_result.view)
+    col, row = np.clip(np.floor(px).astype(int), 0, IMAGE_SIZE - 1).T
+    hair = astronaut_result.image[2] == 1.0
+    assert hair[row, col].mean() > 0.97

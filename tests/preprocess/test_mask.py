@@ -151,11 +151,12 @@ def test_hair_down_to_the_frame_edge_and_over_the_face(astronaut, cache):
     wide = painted & frame & (np.abs(xs - 225) > 145)  # face axis x ≈ 225, height ≈ 107 px
     assert wide.sum() > 300 and m[wide].mean() > 0.8
     assert m[lock].mean() > 0.5
-    # what is left of the suit and the backdrop below the chin stays mostly clear (the
-    # helmet ring under the chin, dark and ringed, is the part taken: about 6 %)
+    # what is left of the suit and the backdrop below the chin stays clear (the helmet
+    # ring under the chin, dark and ringed, is the part taken: 2 %; 6 % while thin seams
+    # below the chin still joined it to the hair)
     near = cv2.dilate((painted | lock).astype(np.uint8), np.ones((11, 11), np.uint8)) > 0
     clear = frame & (ys > 200) & ~near
-    assert m[clear].mean() < 0.1
+    assert m[clear].mean() < 0.04
     assert not m[330:390, 20:40].any()  # the suit's sleeve outside the left fan
     # the eyes and the mouth are never hair, even under the lock's tips
     for x, y in [(205, 105), (245, 105), (222, 150)]:
