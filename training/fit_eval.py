@@ -45,10 +45,13 @@ def fit_metrics(
     max_samples: int | None = None,
     fit_params=None,
     strands: int | None = None,
+    estimated_view: bool = False,
 ) -> dict:
     """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on
     (with `fit_params`, a `FitParams`, or the service's defaults); the reprojection at
-    `strands` strands when given (module doc), else at 32×32.
+    `strands` strands when given (module doc), else at 32×32. With `estimated_view` the
+    fitting works in the view the service estimates from the label (an upload without a
+    `view` field); the scores stay in the true view.
 
     returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
@@ -56,6 +59,7 @@ def fit_metrics(
     from service.inference.model import HairNetModel
     from service.reconstruct import fit, refine, reprojection
     from service.reconstruct.density import GridCache, upsample
+    from service.reconstruct.view import estimate_view
 
     from .data import ShardDataset
 
@@ -120,13 +124,14 @@ def fit_metrics(
             rep = reprojection.reprojection(truth, image, view, bust, body)
             floor["iou"].append(rep["iou"])
             floor["orientation_deg"].append(rep["orientation_deg"])
+            fit_view = estimate_view(image, bust) if estimated_view else view
             for mode in ("off", "on"):
-                answer = _answer(pos, curv, roots, valid, plan, mode, image, view, grid is None)
+                answer = _answer(pos, curv, roots, valid, plan, mode, image, fit_view, grid is None)
                 if grid is not None:
                     d_pos = dense[0][g].reshape(dense[0].shape[1], -1)
                     d_curv = dense[1][g].reshape(dense[1].shape[1], -1)
                     drawn = _answer(d_pos, d_curv, grid.roots, grid.cells, dense_plan, mode,
-                                    image, view)  # fmt: skip
+                                    image, fit_view)  # fmt: skip
                 else:
                     drawn = answer
                 rep = reprojection.reprojection(drawn, image, view, bust, body)
@@ -197,6 +202,12 @@ def main(argv: list[str] | None = None) -> int:
         "service's grid for it); default: the 32×32 grid of Table 2",
     )
     p.add_argument(
+        "--estimated-view",
+        action="store_true",
+        help="fit in the view the service estimates from the label (an orientation upload "
+        "without a view field), scored in the true view",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -213,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--set {item}: FitParams has no field {name!r} ({', '.join(fields)})")
         kind = type(getattr(FitParams(), name))
         changes[name] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
-    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes), a.strands)
+    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes), a.strands, a.estimated_view)
     if changes:
         print("FitParams changed: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
     print(fit_markdown(r))

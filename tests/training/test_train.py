@@ -289,6 +289,11 @@ def test_fit_metrics_both_ways(exported, test_shards):
     # the fitting did something to the answers it was given
     assert r["per_sample"]["on"]["visible_m"] != r["per_sample"]["off"]["visible_m"]
     assert "| silhouette IoU |" in fit_markdown(r)
+    # fitted in the view told from the label: the unfitted answers are the same, the fitted
+    # ones move with the view they were fitted in
+    e = fit_metrics(str(folder), str(test_shards), max_samples=4, estimated_view=True)
+    assert e["per_sample"]["off"] == r["per_sample"]["off"]
+    assert e["per_sample"]["on"]["visible_m"] != r["per_sample"]["on"]["visible_m"]
 
 
 def test_average_hairstyle_is_the_mean_training_offsets(shards):
