@@ -185,9 +185,9 @@ paths:
                   default: true
                 fit:
                   type: boolean
-                  description: Frames that are one image's own hairstyle (its weight 1) are fitted to
-                    that image in its view (docs/SERVICE.md, Fitting).
-                  default: true
+                  description: 'Frames that are one image''s own hairstyle (its weight 1) are fitted to
+                    that image in its view (docs/SERVICE.md, Fitting). Default: true for photos; false
+                    for input=orientation, whose view would be estimated from the label alone.'
                 bust:
                   type: boolean
                   default: false
@@ -359,11 +359,14 @@ components:
           description: Add the bust mesh (glb, usd).
           default: false
         fit:
-          type: boolean
+          anyOf:
+          - type: boolean
+          - type: 'null'
           title: Fit
-          description: Fit the visible strands to the input's hair region and direction field in its view
-            (docs/SERVICE.md, Fitting).
-          default: true
+          description: 'Fit the visible strands to the input''s hair region and direction field in its
+            view (docs/SERVICE.md, Fitting). Default: fitted when the view is known (a photo''s head pose,
+            or `view` with input=orientation); an orientation image without `view` is fitted only with
+            fit=true, in a view estimated from its label, which on validation renders made answers worse.'
         view:
           anyOf:
           - type: string

@@ -41,9 +41,10 @@ FORM_SCHEMA = {
         "refine": {"type": "boolean", "default": True},
         "fit": {
             "type": "boolean",
-            "default": True,
             "description": "Frames that are one image's own hairstyle (its weight 1) are "
-            "fitted to that image in its view (docs/SERVICE.md, Fitting).",
+            "fitted to that image in its view (docs/SERVICE.md, Fitting). Default: true "
+            "for photos; false for input=orientation, whose view would be estimated from "
+            "the label alone.",
         },
         "bust": {"type": "boolean", "default": False},
         "input": {"type": "string", "enum": ["photo", "orientation"], "default": "photo"},
@@ -136,6 +137,8 @@ async def parse(
             kind = form.get("input", "photo")
             if kind not in ("photo", "orientation"):
                 raise invalid("input must be 'photo' or 'orientation'")
+            if kind == "orientation" and form.get("fit") is None:  # its view: the label's
+                req = req.model_copy(update={"fit": False})  # guess (as /reconstruct)
             return req, images, kind
     except ValidationError as e:
         raise RequestValidationError(e.errors()) from None

@@ -68,12 +68,15 @@ async def reconstruct(
     ] = "photo",
     bust: Annotated[bool, Form(description="Add the bust mesh (glb, usd).")] = False,
     fit: Annotated[
-        bool,
+        bool | None,
         Form(
             description="Fit the visible strands to the input's hair region and direction "
-            "field in its view (docs/SERVICE.md, Fitting)."
+            "field in its view (docs/SERVICE.md, Fitting). Default: fitted when the view "
+            "is known (a photo's head pose, or `view` with input=orientation); an "
+            "orientation image without `view` is fitted only with fit=true, in a view "
+            "estimated from its label, which on validation renders made answers worse."
         ),
-    ] = True,
+    ] = None,
     view: Annotated[
         str | None,
         Form(
@@ -88,6 +91,8 @@ async def reconstruct(
     ticket.check("read")  # the body is in: a slow upload may have used up the deadline
     check_strands(strands, settings)
     given_view = parse_view(view, input)
+    if fit is None:  # fitted where the view is known, not merely estimated from the label
+        fit = input == "photo" or given_view is not None
     data = await read_upload(image, "image", settings)
     mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug

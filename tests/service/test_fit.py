@@ -242,10 +242,22 @@ def test_view_is_used_and_returned(client, orientation_png):
 
 
 def test_view_is_estimated_without_the_field(client, orientation_png):
-    r = client.post("/reconstruct", **upload(orientation_png))
-    view = validated(r, ReconstructResponse)["view"]
-    assert view["source"] == "label"
+    r = client.post("/reconstruct", **upload(orientation_png, fit=True))
+    body = validated(r, ReconstructResponse)
+    view = body["view"]
+    assert body["fit"] is True and view["source"] == "label"
     assert -90 <= view["ry"] <= 90 and -0.7 <= view["tz"] <= 0.2
+
+
+def test_orientation_without_view_is_not_fitted_unless_asked(client, orientation_png):
+    """Fitted in a view told from the label alone, validation answers got worse
+    (docs/BENCHMARKS.md): by default such an upload is answered unfitted."""
+    r = client.post("/reconstruct", **upload(orientation_png, strands=500))
+    body = validated(r, ReconstructResponse)
+    assert body["fit"] is False and body["view"] is None
+    assert r.headers["x-fit"] == "false" and "fit" not in body["timings"]
+    unfitted = client.post("/reconstruct", **upload(orientation_png, strands=500, fit=False))
+    assert body["strands"] == unfitted.json()["strands"]
 
 
 def test_fit_false_is_the_unfitted_answer(client, orientation_png):
@@ -286,6 +298,9 @@ def test_interpolate_images_take_fit(client, orientation_png, orientation_png_b)
     r = client.post("/interpolate", files=files, data=data)
     assert "fit" in validated(r, InterpolateResponse)["timings"]
     r = client.post("/interpolate", files=files, data={**data, "fit": "false"})
+    assert "fit" not in validated(r, InterpolateResponse)["timings"]
+    # orientation images carry no view: unfitted unless asked
+    r = client.post("/interpolate", files=files, data={k: v for k, v in data.items() if k != "fit"})
     assert "fit" not in validated(r, InterpolateResponse)["timings"]
 
 
