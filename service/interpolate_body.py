@@ -137,8 +137,9 @@ async def parse(
             kind = form.get("input", "photo")
             if kind not in ("photo", "orientation"):
                 raise invalid("input must be 'photo' or 'orientation'")
-            if kind == "orientation" and form.get("fit") is None:  # its view: the label's
-                req = req.model_copy(update={"fit": False})  # guess (as /reconstruct)
+            # an orientation image's view would be the label's guess: unfitted unless asked
+            if kind == "orientation" and form.get("fit") is None:
+                req = req.model_copy(update={"fit": False})
             return req, images, kind
     except ValidationError as e:
         raise RequestValidationError(e.errors()) from None
