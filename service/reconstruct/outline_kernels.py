@@ -80,10 +80,13 @@ def bend_strands(strands, strand, point, target, pushed, count, pull_k, push_k, 
     p = strands.shape[1]
     r, s = (len(pull_k) - 1) // 2, (len(push_k) - 1) // 2
     peak = push_k[s]
-    pull = np.zeros((p + 2 * r, 3), np.float32)  # the pulled moves, padded both ends
+    # channel-major buffers: the loops along the strand run over contiguous rows (SIMD)
+    pull = np.zeros((3, p + 2 * r), np.float32)  # the pulled moves, padded both ends
+    smoothed = np.zeros((3, p), np.float32)
     hit = np.zeros(p, np.bool_)
-    mean = np.zeros((p, 3), np.float64)
+    mean = np.zeros((3, p), np.float64)
     weight = np.zeros(p, np.float64)
+    fade = np.zeros(p, np.float64)
     a = 0
     while a < count:
         i = strand[a]
@@ -99,33 +102,39 @@ def bend_strands(strands, strand, point, target, pushed, count, pull_k, push_k, 
             j = point[t]
             if pushed[t]:  # sparse: each pushed point spreads its move over its window
                 any_push = True
-                for jj in range(max(0, j - s), min(p, j + s + 1)):
-                    w = push_k[jj - j + s]
-                    weight[jj] += w
-                    for c in range(3):
-                        mean[jj, c] += w * (target[t, c] - strands[i, j, c])
+                lo, hi = max(0, j - s), min(p, j + s + 1)
+                for c in range(3):
+                    move = target[t, c] - strands[i, j, c]
+                    for jj in range(lo, hi):
+                        mean[c, jj] += push_k[jj - j + s] * move
+                for jj in range(lo, hi):
+                    weight[jj] += push_k[jj - j + s]
             else:
                 any_pull = True
                 hit[j] = True
                 for c in range(3):
-                    pull[r + j, c] = target[t, c] - strands[i, j, c]
+                    pull[c, r + j] = target[t, c] - strands[i, j, c]
         if any_pull:  # point reflection about each end keeps the end's tangent
-            for jj in range(1, r + 1):
-                for c in range(3):
-                    pull[r - jj, c] = 2 * pull[r, c] - pull[r + jj, c]
-                    pull[r + p - 1 + jj, c] = 2 * pull[r + p - 1, c] - pull[r + p - 1 - jj, c]
-        for j in range(1, p):
             for c in range(3):
+                for jj in range(1, r + 1):
+                    pull[c, r - jj] = 2 * pull[c, r] - pull[c, r + jj]
+                    pull[c, r + p - 1 + jj] = 2 * pull[c, r + p - 1] - pull[c, r + p - 1 - jj]
+            smoothed[:] = 0.0
+            for c in range(3):
+                row, acc = pull[c], smoothed[c]
+                for t in range(2 * r + 1):
+                    k = pull_k[t]
+                    for j in range(p):
+                        acc[j] += k * row[j + t]
+        if any_push:  # faded where the summed weight is below a lone point's
+            for j in range(p):
+                fade[j] = min(weight[j] / peak, 1.0) / max(weight[j], 1e-12)
+        for c in range(3):
+            for j in range(1, p):
                 move = 0.0
                 if any_pull:
-                    if hit[j]:
-                        move = pull[r + j, c]
-                    else:
-                        acc = np.float32(0.0)
-                        for t in range(2 * r + 1):
-                            acc += pull_k[t] * pull[j + t, c]
-                        move = acc
-                if any_push and weight[j] > 0:
-                    move += mean[j, c] / max(weight[j], 1e-12) * min(weight[j] / peak, 1.0)
+                    move = pull[c, r + j] if hit[j] else smoothed[c, j]
+                if any_push:
+                    move += mean[c, j] * fade[j]
                 out[i, j, c] = strands[i, j, c] + move
         a = b
