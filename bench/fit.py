@@ -5,7 +5,8 @@
 For every photo (JPEG/PNG) in --photos, and scikit-image's astronaut portrait (the
 tests' other photo, tests/data/README.md): the service's preprocessing (its own
 orientation image and head-pose view), the network at 1K strands, the answer unfitted
-and fitted, and the reprojection of each in that view against the photo's own hair
+and fitted as the service fits a photo (`HAIRNET_FIT_RETRACE`, photos traced twice by
+default), and the reprojection of each in that view against the photo's own hair
 region (silhouette IoU, orientation error in degrees: `service.reconstruct.reprojection.
 reprojection`). Then, on the first photo, the latency of the reconstruction stage with
 fit off and on at 1K and 9K strands in the same run (median of -n runs; the fitting
@@ -62,7 +63,7 @@ def main() -> None:
         first = first or (image, view)
         grid = grids(1024)
         out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
-        target = deliver.FitTarget(image, view)
+        target = deliver.FitTarget(image, view, photo=True)
         off = deliver.finish(runtime, out, grid, True)
         on = deliver.finish(
             runtime, out, grid, True, deliver.fit_change(runtime, out, grid, target)
@@ -77,7 +78,7 @@ def main() -> None:
     mean = np.mean(scores, axis=0)
     print(f"{'mean':24} {mean[0]:>8.3f} {mean[1]:>8.3f} {mean[2]:>8.1f} {mean[3]:>8.1f}")
     image, view = first
-    target = deliver.FitTarget(image, view)
+    target = deliver.FitTarget(image, view, photo=True)
     print(f"\nlatency, median of {a.n} (ms): reconstruct = fit + finish; fit off / on")
     print(f"{'strands':>8} {'off':>8} {'on':>8} {'fit':>8} {'added':>8}")
     for count in (1024, 9000):

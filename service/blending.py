@@ -82,4 +82,4 @@ def fit_target(weights: np.ndarray, prepared: list) -> FitTarget | None:
     i = int(np.argmax(weights))
     if weights[i] < 1.0 - 1e-6 or prepared[i].view is None:
         return None
-    return FitTarget(prepared[i].image, prepared[i].view)
+    return FitTarget.of(prepared[i])

@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import partial
 from typing import Any
 
@@ -66,6 +66,14 @@ class Runtime:
     @property
     def version(self) -> str:
         return self.model.info.version
+
+    def fit_params_for(self, photo: bool) -> fit.FitParams:
+        """The fitting's parameters for a photo or an orientation input (`fit_retrace`)."""
+        mode = self.settings.fit_retrace
+        retrace = mode == "always" or (mode == "photo" and photo)
+        if retrace == self.fit_params.retrace:
+            return self.fit_params
+        return replace(self.fit_params, retrace=retrace)
 
     @classmethod
     async def start(cls, settings: Settings, metrics: Metrics) -> Runtime:

@@ -162,6 +162,13 @@ class Settings(AccessSettings):
     push_out_margin: float = Field(
         0.001, ge=0, le=0.05, description="Distance kept from the bust's surface, metres."
     )
+    fit_retrace: Literal["photo", "always", "never"] = Field(
+        "photo",
+        description="Which inputs the fitting traces twice (`FitParams.retrace`): photos, "
+        "where the network's guess lies far from the picture and one pass leaves much of "
+        "the flow unfollowed (docs/BENCHMARKS.md), every input, or none. A second pass "
+        "costs most of the fitting stage again.",
+    )
 
     # ---------------------------------------------------------------- edge (uvicorn)
     max_header_bytes: int = Field(

@@ -25,11 +25,20 @@ from .prepare import Prepared
 @dataclass(frozen=True)
 class FitTarget:
     """What the fitting stage fits to: image (3, 256, 256) SPEC §5 input and its view;
-    region : `Region.of(image)` when computed ahead (`prepare.fit_ahead`), else None."""
+    region : `Region.of(image)` when computed ahead (`prepare.fit_ahead`), else None;
+    photo : the input was a photo (its view the head pose), which `fit_retrace` may trace
+    twice."""
 
     image: np.ndarray
     view: View
     region: Region | None = None
+    photo: bool = False
+
+    @classmethod
+    def of(cls, prepared: Prepared) -> FitTarget:
+        """The target of a prepared input that has a view."""
+        assert prepared.view is not None
+        return cls(prepared.image, prepared.view, prepared.region, prepared.view_source == "pose")
 
 
 def fit_change(
@@ -37,7 +46,7 @@ def fit_change(
 ) -> fitting.Change:
     """The fitting stage (`service.reconstruct.fit`) on the network's absolute strands,
     its loops over the guides cut over the refinement pool's threads (a thread a core)."""
-    params = runtime.fit_params
+    params = runtime.fit_params_for(target.photo)
     plan = fitting.guide_cache(grid.height, grid.width, grid.cells, params)
     guides = absolute(out.positions, grid.roots, out.cells, plan.strands)
     pools = runtime.pools

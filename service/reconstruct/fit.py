@@ -50,7 +50,8 @@ the view it was seen from (steps 2–3 in `visibility` and `tracing`, step 5 in 
    `pull_margin` px inside the nearest hair pixel at their depth; outline points more
    than `pull_margin` + `pull_slack` px inside the region's edge go out to it (`to_outline`).
    With `retrace` steps 3 and 5 run once more on the result, so that the outline's bends
-   follow the field again (off by default: it costs most of the stage again).
+   follow the field again (off by default, it costs most of the stage again; the service
+   turns it on for photos: `Settings.fit_retrace`).
 
 Roots never move; push-out (refine step 4) then keeps every point out of the bust.
 

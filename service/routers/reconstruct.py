@@ -118,7 +118,7 @@ async def reconstruct(
         )  # fmt: skip
     else:
         out, t_model = await model()
-    target = deliver.FitTarget(prepared.image, prepared.view, prepared.region) if fit else None
+    target = deliver.FitTarget.of(prepared) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
         pool=runtime.stages, stage="reconstruct",

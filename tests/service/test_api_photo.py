@@ -102,3 +102,31 @@ def test_the_runtime_owns_the_preprocessing_sessions(make_client, portrait, monk
         )
         assert r.status_code == 200, r.text
     assert not sessions._sessions  # dropped at shutdown
+
+
+def test_photos_are_traced_twice_by_default(client, make_client, portrait):
+    """`fit_retrace` "photo": a photo's fit runs tracing and the outline step twice (one
+    pass leaves the test photos' flow far from the picture, docs/BENCHMARKS.md), an
+    orientation upload with its view once; "never" and "always" change only the one or
+    the other."""
+    from tests.service.svc_helpers import orientation_image, png_bytes, upload
+
+    photo = {"files": {"image": ("a.jpg", portrait, "image/jpeg")}, "data": {"strands": "300"}}
+    png = png_bytes(orientation_image(3, hair_box=(20, 200, 30, 226)))
+    oriented = upload(png, view="0,0,0,0,0,-0.25", strands=300)
+
+    def answers(c) -> tuple[np.ndarray, np.ndarray]:
+        return tuple(
+            np.asarray(validated(c.post("/reconstruct", **kw), ReconstructResponse)["strands"])
+            for kw in (photo, oriented)
+        )
+
+    photo_default, oriented_default = answers(client)
+    with make_client(fit_retrace="never") as c:
+        photo_once, oriented_never = answers(c)
+    with make_client(fit_retrace="always") as c:
+        photo_always, oriented_twice = answers(c)
+    assert not np.array_equal(photo_default, photo_once)
+    assert np.array_equal(photo_default, photo_always)
+    assert np.array_equal(oriented_default, oriented_never)
+    assert not np.array_equal(oriented_default, oriented_twice)
