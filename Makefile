@@ -80,8 +80,8 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # seed 4 of generator 3 (chunk 8, 1.7.0), data/train-v3-s5 seed 5 (chunk 9, 1.8.0),
 # data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), data/train-v4-s7 seed 7
 # (chunk 11, 1.9.0), seed 8 of generator 4 (chunk 12 half width, stopped; chunk 13, 1.10.0,
-# the wide network's first, ~1.9 passes), seed 9 (chunk 14, 1.11.0, ~2.2 passes; the next
-# chunk goes on with it: docs/TRAINING.md).
+# the wide network's first, ~1.9 passes), seed 9 (chunk 14, 1.11.0, ~2.2 passes), seed 10
+# (chunk 15, not shipped: no gain by step 1,000, docs/TRAINING.md).
 SEED ?= 9
 GENERATOR ?= 4
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
