@@ -68,7 +68,8 @@ class Runtime:
         return self.model.info.version
 
     def fit_params_for(self, photo: bool) -> fit.FitParams:
-        """The fitting's parameters for a photo or an orientation input (`fit_retrace`)."""
+        """The fitting's parameters for a photo or an orientation input: `fit_params` with
+        `retrace` as the `fit_retrace` setting says for that kind of input."""
         mode = self.settings.fit_retrace
         retrace = mode == "always" or (mode == "photo" and photo)
         if retrace == self.fit_params.retrace:
