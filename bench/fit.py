@@ -1,16 +1,17 @@
 """The fitting stage on photos: reprojection with and without it, and what it costs.
 
-    python -m bench.fit [--model DIR] [--photos tests/data] [-n 20]
+    python -m bench.fit [--model DIR] [--photos tests/data] [--strands 1024,9000] [-n 20]
 
 For every photo (JPEG/PNG) in --photos, and scikit-image's astronaut portrait (the
 tests' other photo, tests/data/README.md): the service's preprocessing (its own
-orientation image and head-pose view), the network at 1K strands, the answer unfitted
-and fitted as the service fits a photo (`HAIRNET_FIT_RETRACE`, photos traced twice by
-default), and the reprojection of each in that view against the photo's own hair
-region (silhouette IoU, orientation error in degrees: `service.reconstruct.reprojection.
-reprojection`). Then, on the first photo, the latency of the reconstruction stage with
-fit off and on at 1K and 9K strands in the same run (median of -n runs; the fitting
-stage alone in the `fit` column), in process on this machine's cores.
+orientation image and head-pose view), the network at each --strands density (1K), the
+answer unfitted and fitted with one and with two passes (`HAIRNET_FIT_RETRACE`: the
+service traces photos twice by default), and the reprojection of each in that view
+against the photo's own hair region (silhouette IoU, orientation error in degrees:
+`service.reconstruct.reprojection.reprojection`). Then, on the first photo, the latency
+of the reconstruction stage with fit off and on (as the service fits photos) at 1K and
+9K strands in the same run (median of -n runs; the fitting stage alone in the `fit`
+column), in process on this machine's cores.
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ def main() -> None:
     p.add_argument("--model", default=None)
     p.add_argument("--photos", default="tests/data")
     p.add_argument("-n", type=int, default=20, help="timed runs per density and mode")
+    p.add_argument(
+        "--strands", type=lambda t: [int(x) for x in t.split(",")], default=[1024],
+        help="densities of the reprojection table, comma-separated",
+    )  # fmt: skip
     a = p.parse_args()
 
     import numpy as np
@@ -46,6 +51,12 @@ def main() -> None:
     grids = GridCache(model.bust, model.scalp)
     settings = Settings(model_dir=folder)
     runtime = Runtime(settings, model, None, grids, None, pipeline_params(), {})
+
+    def with_retrace(mode: str) -> Runtime:  # `HAIRNET_FIT_RETRACE`: never, photo, always
+        changed = settings.model_copy(update={"fit_retrace": mode})
+        return Runtime(changed, model, None, grids, None, pipeline_params(), {})
+
+    once, twice = with_retrace("never"), with_retrace("always")
     fit.warm_up()
     photos = {
         x.name: x.read_bytes()
@@ -54,31 +65,33 @@ def main() -> None:
     }
     photos["skimage astronaut"] = photo_jpeg()
     print(f"model {folder}; {len(photos) - 1} photos in {a.photos} and skimage's astronaut")
-    print(f"{'photo':24} {'IoU off':>8} {'IoU on':>8} {'ori off':>8} {'ori on':>8}")
+    used = 2 if runtime.fit_params_for(True).retrace else 1
+    print(f"IoU and orientation error (°): unfitted, 1 and 2 passes (the service: {used})")
+    heads = ["IoU off", "IoU 1", "IoU 2", "ori off", "ori 1", "ori 2"]
+    print(f"{'photo':24} {'strands':>7} " + " ".join(f"{h:>8}" for h in heads))
     first = None
     scores = []
     for name, data in photos.items():
         result = preprocess(data)
         image, view = np.ascontiguousarray(result.image, np.float32), result.view
         first = first or (image, view)
-        grid = grids(1024)
-        out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
         target = deliver.FitTarget(image, view, photo=True)
-        off = deliver.finish(runtime, out, grid, True)
-        on = deliver.finish(
-            runtime, out, grid, True, deliver.fit_change(runtime, out, grid, target)
-        )
-        r_off = reprojection.reprojection(off, image, view, model.bust)
-        r_on = reprojection.reprojection(on, image, view, model.bust)
-        scores.append(
-            [r_off["iou"], r_on["iou"], r_off["orientation_deg"], r_on["orientation_deg"]]
-        )
-        print(f"{name:24} " + " ".join(f"{x:>8.3f}" for x in scores[-1][:2])
-              + " " + " ".join(f"{x:>8.1f}" for x in scores[-1][2:]))  # fmt: skip
+        for count in a.strands:
+            grid = grids(count)
+            out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
+            answers = [deliver.finish(runtime, out, grid, True)] + [
+                deliver.finish(rt, out, grid, True, deliver.fit_change(rt, out, grid, target))
+                for rt in (once, twice)
+            ]
+            r = [reprojection.reprojection(x, image, view, model.bust) for x in answers]
+            scores.append([x["iou"] for x in r] + [x["orientation_deg"] for x in r])
+            print(f"{name:24} {count:>7} " + " ".join(f"{x:>8.3f}" for x in scores[-1][:3])
+                  + " " + " ".join(f"{x:>8.1f}" for x in scores[-1][3:]))  # fmt: skip
     mean = np.mean(scores, axis=0)
-    print(f"{'mean':24} {mean[0]:>8.3f} {mean[1]:>8.3f} {mean[2]:>8.1f} {mean[3]:>8.1f}")
+    print(f"{'mean':24} {'':>7} " + " ".join(f"{x:>8.3f}" for x in mean[:3])
+          + " " + " ".join(f"{x:>8.1f}" for x in mean[3:]))  # fmt: skip
+    target = deliver.FitTarget(*first, photo=True)
     image, view = first
-    target = deliver.FitTarget(image, view, photo=True)
     print(f"\nlatency, median of {a.n} (ms): reconstruct = fit + finish; fit off / on")
     print(f"{'strands':>8} {'off':>8} {'on':>8} {'fit':>8} {'added':>8}")
     for count in (1024, 9000):
