@@ -50,12 +50,12 @@ def main() -> None:
     model = HairNetModel.load(folder, intra_op_threads=2)
     grids = GridCache(model.bust, model.scalp)
     settings = Settings(model_dir=folder)
-    runtime = Runtime(settings, model, None, grids, None, pipeline_params(), {})
 
     def with_retrace(mode: str) -> Runtime:  # `HAIRNET_FIT_RETRACE`: never, photo, always
         changed = settings.model_copy(update={"fit_retrace": mode})
         return Runtime(changed, model, None, grids, None, pipeline_params(), {})
 
+    runtime = with_retrace(settings.fit_retrace)  # as the service fits
     once, twice = with_retrace("never"), with_retrace("always")
     fit.warm_up()
     photos = {

@@ -72,8 +72,6 @@ class Runtime:
         `retrace` as the `fit_retrace` setting says for that kind of input."""
         mode = self.settings.fit_retrace
         retrace = mode == "always" or (mode == "photo" and photo)
-        if retrace == self.fit_params.retrace:
-            return self.fit_params
         return replace(self.fit_params, retrace=retrace)
 
     @classmethod

@@ -176,7 +176,7 @@ def _keep_connected_to(
     if count <= 1:
         return joined
     touched = np.zeros(count, bool)
-    touched[np.unique(labels[anchor & joined])] = True
+    touched[np.unique(labels[anchor])] = True
     touched[0] = False
     big = stats[:, cv2.CC_STAT_AREA] >= min_area
     kept = (touched & big)[labels]
