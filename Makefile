@@ -15,7 +15,7 @@ serve bench: export MALLOC_MMAP_THRESHOLD_ = 268435456
 serve bench: export MALLOC_TRIM_THRESHOLD_ = 1073741824
 
 .PHONY: serve test setup setup-dev web validator browser lint pytest openapi data train \
-        export evaluate card montage bench podman-smoke scale-fault k8s-validate blender-addon \
+        export view-head evaluate card montage bench podman-smoke scale-fault k8s-validate blender-addon \
         blender-check clean
 
 # ------------------------------------------------------------------ environments
@@ -112,6 +112,10 @@ export: setup-dev  # the shipped model is kept as runs/previous, the baseline of
 	rm -rf runs/previous && mkdir -p runs && cp -r models/hairnet-v1 runs/previous
 	$(PY) -m training.export --checkpoint $(RUN)/ckpt-best.pt --out models/hairnet-v1 \
 	    --calib-data $(TRAIN_DATA) --version $(VERSION)
+	$(MAKE) view-head  # a new encoder needs its own view head
+
+view-head: setup-dev  # the view head of models/hairnet-v1, on its encoder (about 10 min)
+	$(PY) -m training.view_head models/hairnet-v1 $(TRAIN_DATA)
 
 evaluate: setup-dev
 	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2 \

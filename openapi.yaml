@@ -186,8 +186,9 @@ paths:
                 fit:
                   type: boolean
                   description: 'Frames that are one image''s own hairstyle (its weight 1) are fitted to
-                    that image in its view (docs/SERVICE.md, Fitting). Default: true for photos; false
-                    for input=orientation, whose view would be estimated from the label alone.'
+                    that image in its view (docs/SERVICE.md, Fitting). Default: true; false for input=orientation
+                    with a model without a view head, whose views would be searched for from the labels
+                    alone.'
                 bust:
                   type: boolean
                   default: false
@@ -365,8 +366,9 @@ components:
           title: Fit
           description: 'Fit the visible strands to the input''s hair region and direction field in its
             view (docs/SERVICE.md, Fitting). Default: fitted when the view is known (a photo''s head pose,
-            or `view` with input=orientation); an orientation image without `view` is fitted only with
-            fit=true, in a view estimated from its label, which on validation renders made answers worse.'
+            `view` with input=orientation) or read by the model''s view head (an orientation image without
+            `view`); a model without a view head fits such an image only with fit=true, in a view searched
+            for from its label, which on validation renders made answers worse.'
         view:
           anyOf:
           - type: string
@@ -374,7 +376,8 @@ components:
           title: View
           description: 'With input=orientation: the SPEC §4 view it was seen from, a JSON object {"rx",
             "ry", "rz" (degrees), "tx", "ty", "tz" (metres)} or six comma-separated numbers in that order;
-            without it the view is estimated from the label channel. Photos use their estimated head pose.'
+            without it the model''s view head reads it from the network''s code and the label (or, without
+            a head, it is searched for from the label). Photos use their estimated head pose.'
       type: object
       required:
       - image
@@ -714,10 +717,12 @@ components:
           enum:
           - pose
           - form
+          - network
           - label
           title: Source
-          description: '`pose`: the photo''s head pose; `form`: the `view` field; `label`: estimated from
-            the orientation image''s label channel.'
+          description: '`pose`: the photo''s head pose; `form`: the `view` field; `network`: read by the
+            model''s view head from the orientation image''s code and label; `label`: searched for from
+            the label channel alone (a model without a view head).'
       type: object
       required:
       - rx

@@ -14,6 +14,8 @@ checks it; tests and docker/Dockerfile read it from here.
                             table, file (relative to the folder) → sha256 hex
       bust.json, scalp.npz  the bust and the GRID × GRID scalp the model was trained against
       int8/                 the same three graphs, smaller
+      view_head.npz         optional: the view head (`service.inference.view_head`), the
+                            view of an orientation input read from z and its label
 
 This module imports only the camera (numpy) and the standard library.
 """
@@ -65,6 +67,8 @@ BUST = "bust.json"
 SCALP = "scalp.npz"
 GEOMETRY = (BUST, SCALP)
 FILES = (*GRAPH_FILES, META, *GEOMETRY)  # what every model folder must hold
+VIEW_HEAD = "view_head.npz"
+OPTIONAL = (VIEW_HEAD,)  # hashed when present; the service works without them
 SMALL = "int8"  # the smaller variant's subfolder, holding GRAPH_FILES again
 # precision (HAIRNET_PRECISION) → where its graphs lie, relative to the folder
 GRAPH_PREFIXES = {"fp32": "", "int8": f"{SMALL}/"}
@@ -97,8 +101,10 @@ def graph_prefix(precision: str) -> str:
 
 
 def hash_table(folder: str | Path) -> dict[str, str]:
-    """model.json's `files`: each of HASHED → its sha256 hex digest."""
-    return {f: sha256(Path(folder) / f) for f in HASHED}
+    """model.json's `files`: each of HASHED, and of OPTIONAL where present → its sha256
+    hex digest."""
+    present = [f for f in OPTIONAL if (Path(folder) / f).is_file()]
+    return {f: sha256(Path(folder) / f) for f in (*HASHED, *present)}
 
 
 def expected_hashes(meta: dict[str, Any]) -> dict[str, str]:

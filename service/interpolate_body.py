@@ -42,9 +42,9 @@ FORM_SCHEMA = {
         "fit": {
             "type": "boolean",
             "description": "Frames that are one image's own hairstyle (its weight 1) are "
-            "fitted to that image in its view (docs/SERVICE.md, Fitting). Default: true "
-            "for photos; false for input=orientation, whose view would be estimated from "
-            "the label alone.",
+            "fitted to that image in its view (docs/SERVICE.md, Fitting). Default: true; "
+            "false for input=orientation with a model without a view head, whose views "
+            "would be searched for from the labels alone.",
         },
         "bust": {"type": "boolean", "default": False},
         "input": {"type": "string", "enum": ["photo", "orientation"], "default": "photo"},
@@ -137,8 +137,10 @@ async def parse(
             kind = form.get("input", "photo")
             if kind not in ("photo", "orientation"):
                 raise invalid("input must be 'photo' or 'orientation'")
-            # an orientation image's view would be the label's guess: unfitted unless asked
-            if kind == "orientation" and form.get("fit") is None:
+            # without a view head an orientation image's view would be the label search's
+            # guess: unfitted unless asked
+            head = runtime.model.view_head if runtime is not None else None
+            if kind == "orientation" and form.get("fit") is None and head is None:
                 req = req.model_copy(update={"fit": False})
             return req, images, kind
     except ValidationError as e:

@@ -99,9 +99,10 @@ class ViewUsed(BaseModel):
     tx: float = Field(description="Metres.")
     ty: float = Field(description="Metres.")
     tz: float = Field(description="Metres.")
-    source: Literal["pose", "form", "label"] = Field(
-        description="`pose`: the photo's head pose; `form`: the `view` field; `label`: "
-        "estimated from the orientation image's label channel."
+    source: Literal["pose", "form", "network", "label"] = Field(
+        description="`pose`: the photo's head pose; `form`: the `view` field; `network`: "
+        "read by the model's view head from the orientation image's code and label; "
+        "`label`: searched for from the label channel alone (a model without a view head)."
     )
 
 

@@ -105,7 +105,8 @@ def fit_metrics(
         net_in = raw.astype(np.float32) / 255.0  # what training feeds the network
         # the label snapped to {0, 0.5, 1} as an uploaded orientation PNG's is
         inputs = [orientation.from_bgr8(x.transpose(1, 2, 0)) for x in raw]
-        features = model.decode(model.encode(net_in))
+        codes = model.encode(net_in)
+        features = model.decode(codes)
         positions, curvatures = model.strand_decode(features)
         if grid is not None:
             dense = model.strand_decode(
@@ -124,7 +125,10 @@ def fit_metrics(
             rep = reprojection.reprojection(truth, image, view, bust, body)
             floor["iou"].append(rep["iou"])
             floor["orientation_deg"].append(rep["orientation_deg"])
-            fit_view = estimate_view(image, bust) if estimated_view else view
+            fit_view = view
+            if estimated_view:  # as the service estimates it: the view head, else the label
+                head = model.view_head
+                fit_view = estimate_view(image, bust) if head is None else head(codes[g], image)
             for mode in ("off", "on"):
                 answer = _answer(pos, curv, roots, valid, plan, mode, image, fit_view, grid is None)
                 if grid is not None:
@@ -204,8 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--estimated-view",
         action="store_true",
-        help="fit in the view the service estimates from the label (an orientation upload "
-        "without a view field), scored in the true view",
+        help="fit in the view the service estimates for an orientation upload without a "
+        "view field (the model's view head, else the label search), scored in the true view",
     )
     p.add_argument(
         "--set",

@@ -118,6 +118,7 @@ def card(
         f"{max((info.get('parity_fp32_max_abs') or {'-': 0}).values()):.1e}. "
         f"Small variant: `{json.dumps(info.get('small_variant', {}))}`.",
         "",
+        *view_head_section(info),
         "## Evaluation (the paper's Table 2, absolute metres)",
         "",
         table or "(not evaluated)",
@@ -134,6 +135,34 @@ def card(
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def view_head_section(info: dict) -> list[str]:
+    """The card's lines on the view head (`training.view_head`), from model.json's
+    `view_head` block; none when the folder has no head."""
+    head = info.get("view_head")
+    if not head:
+        return []
+    lines = [
+        "## The view head",
+        "",
+        f"`view_head.npz` reads an orientation upload's view from its code and label "
+        f"(`service.inference.view_head`): trained on this encoder's codes of "
+        f"{head['samples']} views of `{head['data']}` (train split), {head['epochs']} epochs, "
+        f"{head['seconds']} s in all. On {head['val_samples']} views of its held-out "
+        "hairstyles, mean (median) absolute error, against the label search it replaces:",
+        "",
+        "| parameter | view head | label search |",
+        "| --- | ---: | ---: |",
+    ]
+    for name, e in head["val_errors"].items():
+        s = head["label_search_val_errors"][name]
+        unit = "°" if name.startswith("r") else " m"
+        lines.append(
+            f"| {name} | {e['mean']:.3g}{unit} ({e['median']:.3g}) | "
+            f"{s['mean']:.3g}{unit} ({s['median']:.3g}) |"
+        )
+    return [*lines, ""]
 
 
 def _lineage(info: dict) -> str:

@@ -27,8 +27,9 @@ class Prepared:
     """image : (3, 256, 256) float32 in [0, 1] (SPEC §5); timings : stage → seconds;
     debug : name → PNG bytes (mask, orientation, overlay) when asked for;
     view : the SPEC view the input was seen from (the photo's head pose, the `view` form
-        field, or estimated from the label channel); view_source : 'pose' | 'form' |
-        'label'; crop : (256, 256, 3) uint8 BGR photo in the SPEC frame (debug only);
+        field, read by the model's view head, or estimated from the label channel);
+        view_source : 'pose' | 'form' | 'network' | 'label';
+    crop : (256, 256, 3) uint8 BGR photo in the SPEC frame (debug only);
     region : the input's hair as the fitting reads it, when computed ahead (`fit_ahead`)."""
 
     image: np.ndarray
@@ -123,6 +124,16 @@ def estimate_label_view(prepared: Prepared, bust) -> Prepared:
 
     t0 = time.perf_counter()
     prepared.view, prepared.view_source = estimate_view(prepared.image, bust), "label"
+    prepared.timings["view"] = time.perf_counter() - t0
+    return prepared
+
+
+def read_view(prepared: Prepared, head, latent: np.ndarray) -> Prepared:
+    """Fill in the view of an orientation input from the model's view head
+    (`inference.view_head`), which reads the input's code (D,) and its label; timed as
+    "view" (runs in a worker thread, after the network)."""
+    t0 = time.perf_counter()
+    prepared.view, prepared.view_source = head(latent, prepared.image), "network"
     prepared.timings["view"] = time.perf_counter() - t0
     return prepared
 

@@ -1,11 +1,11 @@
 """The three HairNet graphs as onnxruntime sessions, plus the data shipped beside them.
 
 A model folder (its contract: `hairnet.model_folder`) holds `encoder.onnx`, `decoder.onnx`,
-`strand_decoder.onnx`, `model.json`, `bust.json`, `scalp.npz`, and an `int8/` variant of the
-three graphs. `HairNetModel.load` checks every file it needs (present, matching the hash
-in `model.json` where one is given, loadable, with the contracted input and output names)
-and raises `ModelLoadError` naming the file, so that a broken deployment fails at start-up
-instead of on the first request.
+`strand_decoder.onnx`, `model.json`, `bust.json`, `scalp.npz`, an `int8/` variant of the
+three graphs, and optionally the view head (`view_head`). `HairNetModel.load` checks every
+file it needs (present, matching the hash in `model.json` where one is given, loadable,
+with the contracted input and output names) and raises `ModelLoadError` naming the file, so
+that a broken deployment fails at start-up instead of on the first request.
 
 Sessions come from `hairnet.onnx_session` (docs/SPEC.md §10: no spinning, which halves the
 time of the chained sessions on 2 cores).
@@ -38,6 +38,8 @@ from hairnet.bust import Bust
 from hairnet.model_folder import ModelLoadError
 from hairnet.onnx_session import onnx_session
 from hairnet.scalp import Scalp
+
+from .view_head import ViewHead, features
 
 WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
 
@@ -81,6 +83,7 @@ class HairNetModel:
     sessions : graph name → onnxruntime session with `intra_op_threads`
     wide : the same graphs with `wide_threads` (None when not more), for batches that run
         alone and for strand decodes over WIDE_CELLS cells
+    view_head : reads an orientation input's view from its code (None: the folder has none)
     """
 
     info: ModelInfo
@@ -88,6 +91,7 @@ class HairNetModel:
     scalp: Scalp
     sessions: dict[str, Any] = field(repr=False)
     wide: dict[str, Any] | None = field(default=None, repr=False)
+    view_head: ViewHead | None = field(default=None, repr=False)
     _running: int = field(default=0, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -168,7 +172,15 @@ class HairNetModel:
         wide = None
         if wide_threads > intra_op_threads:
             wide = {g.name: session(graph_dir / g.file, wide_threads) for g in contract.GRAPHS}
-        model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions, wide=wide)
+        head = None
+        head_path = root / contract.VIEW_HEAD
+        if head_path.is_file():
+            hashes[contract.VIEW_HEAD] = contract.check_file(
+                head_path, expected.get(contract.VIEW_HEAD)
+            )
+            head = ViewHead.load(head_path)
+        model = cls(info=info, bust=bust, scalp=scalp, sessions=sessions, wide=wide,
+                    view_head=head)  # fmt: skip
         model._check_shapes(meta_path)
         return model
 
@@ -186,6 +198,13 @@ class HairNetModel:
                 raise ModelLoadError(
                     f"model in {self.info.directory}: {key} has shape {arr.shape}, "
                     f"expected {want[key]} (see {meta_path.name})"
+                )
+        if self.view_head is not None:
+            width = len(features(z[0], np.zeros(contract.IMAGE_SHAPE, np.float32)))
+            if self.view_head.weights[0].shape[0] != width:
+                raise ModelLoadError(
+                    f"model file {Path(self.info.directory) / contract.VIEW_HEAD} reads "
+                    f"{self.view_head.weights[0].shape[0]} inputs; this encoder gives {width}"
                 )
 
     def warm_up(self) -> None:

@@ -174,7 +174,7 @@ async def _encode_images(
                     settings,
                     False,
                     None,
-                    runtime.model.bust if fit else None,
+                    runtime.model.bust if fit and runtime.model.view_head is None else None,
                     pool=runtime.stages,
                     stage="preprocess",
                 )
@@ -184,4 +184,12 @@ async def _encode_images(
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
     outs = await run_jobs(runtime, [StrandJob(image=p.image) for p in prepared], ticket)
+    head = runtime.model.view_head
+    if fit and head is not None:  # orientation inputs' views, read from their codes
+        for p, o in zip(prepared, outs, strict=True):
+            if p.view is None:
+                await in_thread(
+                    ticket, prepare.read_view, p, head, o.latent,
+                    pool=runtime.stages, stage="preprocess",
+                )  # fmt: skip
     return np.stack([o.latent for o in outs]), prepared

@@ -72,9 +72,10 @@ async def reconstruct(
         Form(
             description="Fit the visible strands to the input's hair region and direction "
             "field in its view (docs/SERVICE.md, Fitting). Default: fitted when the view "
-            "is known (a photo's head pose, or `view` with input=orientation); an "
-            "orientation image without `view` is fitted only with fit=true, in a view "
-            "estimated from its label, which on validation renders made answers worse."
+            "is known (a photo's head pose, `view` with input=orientation) or read by the "
+            "model's view head (an orientation image without `view`); a model without a "
+            "view head fits such an image only with fit=true, in a view searched for "
+            "from its label, which on validation renders made answers worse."
         ),
     ] = None,
     view: Annotated[
@@ -82,8 +83,9 @@ async def reconstruct(
         Form(
             description="With input=orientation: the SPEC §4 view it was seen from, a JSON "
             'object {"rx", "ry", "rz" (degrees), "tx", "ty", "tz" (metres)} or six '
-            "comma-separated numbers in that order; without it the view is estimated from "
-            "the label channel. Photos use their estimated head pose."
+            "comma-separated numbers in that order; without it the model's view head "
+            "reads it from the network's code and the label (or, without a head, it is "
+            "searched for from the label). Photos use their estimated head pose."
         ),
     ] = None,
 ):
@@ -91,13 +93,15 @@ async def reconstruct(
     ticket.check("read")  # the body is in: a slow upload may have used up the deadline
     check_strands(strands, settings)
     given_view = parse_view(view, input)
-    if fit is None:  # fitted where the view is known, not merely estimated from the label
-        fit = input == "photo" or given_view is not None
+    head = runtime.model.view_head
+    unseen = input == "orientation" and given_view is None  # its view must be estimated
+    if fit is None:  # fitted where the view is known or read by the model's view head
+        fit = not unseen or head is not None
     data = await read_upload(image, "image", settings)
     mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug
-    # an orientation input's view is read from its label alone: estimated beside the network
-    estimate = wants_view and input == "orientation" and given_view is None
+    # without a view head, the view is searched for from the label alone, beside the network
+    estimate = wants_view and unseen and head is None
     prepared, grid = await in_thread(
         ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
         given_view, wants_view and not estimate, pool=runtime.stages, stage="preprocess",
@@ -118,6 +122,11 @@ async def reconstruct(
         )  # fmt: skip
     else:
         out, t_model = await model()
+    if wants_view and unseen and head is not None:  # read from the input's code
+        await in_thread(
+            ticket, prepare.read_view, prepared, head, out.latent,
+            pool=runtime.stages, stage="reconstruct",
+        )  # fmt: skip
     target = deliver.FitTarget.of(prepared) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,

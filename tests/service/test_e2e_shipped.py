@@ -93,3 +93,34 @@ def test_int8_variant(make_settings, png):
     assert (SHIPPED / "int8" / "encoder.onnx").is_file(), "the shipped model has an int8 variant"
     with shipped_client(make_settings, precision="int8") as c:
         assert c.post("/reconstruct", **upload(png, strands=1024)).status_code == 200
+
+
+@pytest.fixture(scope="module")
+def rendered() -> list[tuple[bytes, np.ndarray]]:
+    """Eight synthetic hairstyles of a seed no data split uses, each rendered from one
+    random SPEC view: (orientation PNG, the true view (6,))."""
+    from training.synth.dataset import make_sample
+
+    out = []
+    for i in range(8):
+        row = make_sample(9_990_001, i, views=1, dense=3000)
+        out.append((png_bytes(row["images"][0] / 255.0), row["views"][0].astype(np.float64)))
+    return out
+
+
+def test_the_shipped_view_head_reads_rendered_views(shipped, rendered):
+    """An orientation upload without `view` is fitted in the view its code tells: the
+    shipped head must have been trained on the shipped encoder (`make export` refits it).
+    The label search alone, on validation renders, is off by a median 14° in ry and
+    10 cm in tz (model.json's `view_head`)."""
+    assert (SHIPPED / "view_head.npz").is_file(), "the shipped model has a view head"
+    errors = []
+    for png_data, truth in rendered:
+        r = shipped.post("/reconstruct", **upload(png_data, strands=256))
+        body = validated(r, ReconstructResponse)
+        assert body["fit"] is True and body["view"]["source"] == "network"
+        found = np.array([body["view"][n] for n in ("rx", "ry", "rz", "tx", "ty", "tz")])
+        errors.append(np.abs(found - truth))
+    median = np.median(errors, axis=0)
+    assert median[1] < 8.0 and median[5] < 0.05, median  # ry (degrees), tz (metres)
+    assert median[0] < 6.0 and median[2] < 6.0 and max(median[3:5]) < 0.02, median

@@ -28,3 +28,6 @@ def test_the_card_names_the_version_and_the_measured_errors():
     assert info["version"] in card
     assert "nearest neighbour" in card and "visible pos. MSE" in card
     assert str(info["training"]["step"]) in card
+    if "view_head" in info:  # written by training.view_head, which the card must show
+        assert "## The view head" in card
+        assert f"{info['view_head']['samples']} views" in card
