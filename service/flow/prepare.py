@@ -128,16 +128,6 @@ def estimate_label_view(prepared: Prepared, bust) -> Prepared:
     return prepared
 
 
-def read_view(prepared: Prepared, head, latent: np.ndarray) -> Prepared:
-    """Fill in the view of an orientation input from the model's view head
-    (`inference.view_head`), which reads the input's code (D,) and its label; timed as
-    "view" (runs in a worker thread, after the network)."""
-    t0 = time.perf_counter()
-    prepared.view, prepared.view_source = head(latent, prepared.image), "network"
-    prepared.timings["view"] = time.perf_counter() - t0
-    return prepared
-
-
 def fit_ahead(prepared: Prepared, bust, estimate: bool, region: bool) -> Prepared:
     """What the fitting needs of the input alone, so that the router runs it beside the
     network and the fitting, which waits for the network's strands, does not: the view

@@ -1,7 +1,8 @@
 """One batch of model work: encoder, decoder, feature upsampling, strand decoder.
 
 A job is an orientation image or a latent code, plus the strand grid it wants decoded
-(none for "encode only", which /interpolate uses for image inputs). Jobs of one batch
+(none for "encode only", which /interpolate uses for image inputs), and whether the view
+head should read the image's view from its code. Jobs of one batch
 share each graph run: all images go through the encoder together, all latents through
 the decoder together, and jobs asking for the same grid through the strand decoder
 together (in chunks that bound the upsampled features to about 128 MB).
@@ -15,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hairnet.camera import View
 from hairnet.model_folder import POINTS
 
 from ..reconstruct.density import StrandGrid, upsample
@@ -26,11 +28,13 @@ FEATURE_BUDGET = 32 * 1024 * 1024  # floats of upsampled features per strand-dec
 @dataclass(frozen=True)
 class StrandJob:
     """image : (3, 256, 256) float32 in [0, 1], or None; latent : (D,) float32, or None;
-    grid : cells to decode, or None to stop after the encoder."""
+    grid : cells to decode, or None to stop after the encoder; read_view : the image's
+    view is read from its code by the model's view head (`view_head`), when it has one."""
 
     image: np.ndarray | None = None
     latent: np.ndarray | None = None
     grid: StrandGrid | None = None
+    read_view: bool = False
 
 
 @dataclass
@@ -41,6 +45,7 @@ class StrandOutput:
     positions : (300, H·W) float32 metres from the root; row 3j + axis holds point j
     curvature_map : (100, H·W) float32 metres
     cells : (n,) int64, the columns of the requested strands (the grid's cells)
+    view : the image's view read by the view head (jobs with `read_view`), else None
     timings : stage → seconds of the shared runs
     """
 
@@ -48,6 +53,7 @@ class StrandOutput:
     positions: np.ndarray | None = None
     curvature_map: np.ndarray | None = None
     cells: np.ndarray | None = None
+    view: View | None = None
     timings: dict[str, float] = field(default_factory=dict)
     batch_size: int = 1
 
@@ -78,6 +84,12 @@ def _run(model: HairNetModel, jobs: list[StrandJob], alone: bool) -> list[Strand
         timings["encoder"] += time.perf_counter() - t0
 
     outputs = [StrandOutput(latent=z[i].copy(), batch_size=len(jobs)) for i in range(len(jobs))]
+    if model.view_head is not None and any(j.read_view for j in jobs):
+        t0 = time.perf_counter()  # µs a job, here rather than in a thread hop of its own
+        for i, j in enumerate(jobs):
+            if j.read_view and j.image is not None:
+                outputs[i].view = model.view_head(z[i], j.image)
+        timings["view"] += time.perf_counter() - t0
     to_decode = [i for i, j in enumerate(jobs) if j.grid is not None]
     if to_decode:
         t0 = time.perf_counter()

@@ -11,7 +11,8 @@ small MLP, trained on the frozen encoder's codes of rendered training views
     [z (512), the label's body and hair shares on a 16×16 grid (2·256)] → (rx, ry, rz, tx, ty, tz)
 
 The label's shares give the body's place and size in the picture, which the code holds
-only loosely. It runs in numpy after the network (µs), so it adds nothing beside it.
+only loosely. It runs in numpy in the model worker, right after the encoder
+(`strand_jobs`, jobs with `read_view`), in well under a millisecond.
 
 The head belongs to the encoder it was trained on: `training.view_head` writes it into
 the model folder (`view_head.npz`, hashed in `model.json`) after every export, and a

@@ -183,13 +183,10 @@ async def _encode_images(
             status = getattr(e, "status", 422)
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
-    outs = await run_jobs(runtime, [StrandJob(image=p.image) for p in prepared], ticket)
-    head = runtime.model.view_head
-    if fit and head is not None:  # orientation inputs' views, read from their codes
-        for p, o in zip(prepared, outs, strict=True):
-            if p.view is None:
-                await in_thread(
-                    ticket, prepare.read_view, p, head, o.latent,
-                    pool=runtime.stages, stage="preprocess",
-                )  # fmt: skip
+    # orientation inputs' views, read from their codes by the view head
+    jobs = [StrandJob(image=p.image, read_view=fit and p.view is None) for p in prepared]
+    outs = await run_jobs(runtime, jobs, ticket)
+    for p, o in zip(prepared, outs, strict=True):
+        if o.view is not None:
+            p.view, p.view_source = o.view, "network"
     return np.stack([o.latent for o in outs]), prepared

@@ -107,9 +107,12 @@ async def reconstruct(
         given_view, wants_view and not estimate, pool=runtime.stages, stage="preprocess",
     )  # fmt: skip
 
+    read_view = wants_view and unseen and head is not None  # from the input's code
+
     async def model() -> tuple[StrandOutput, float]:
         t_queue = time.perf_counter()
-        (out,) = await run_jobs(runtime, [StrandJob(image=prepared.image, grid=grid)], ticket)
+        job = StrandJob(image=prepared.image, grid=grid, read_view=read_view)
+        (out,) = await run_jobs(runtime, [job], ticket)
         return out, time.perf_counter() - t_queue
 
     if fit or estimate:  # what the fitting reads of the input alone, beside the network
@@ -122,11 +125,8 @@ async def reconstruct(
         )  # fmt: skip
     else:
         out, t_model = await model()
-    if wants_view and unseen and head is not None:  # read from the input's code
-        await in_thread(
-            ticket, prepare.read_view, prepared, head, out.latent,
-            pool=runtime.stages, stage="reconstruct",
-        )  # fmt: skip
+    if read_view:
+        prepared.view, prepared.view_source = out.view, "network"
     target = deliver.FitTarget.of(prepared) if fit else None
     answer = await in_thread(
         ticket, deliver.deliver, runtime, out, grid, refine, format, bust, target, prepared,
