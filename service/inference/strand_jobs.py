@@ -2,10 +2,10 @@
 
 A job is an orientation image or a latent code, plus the strand grid it wants decoded
 (none for "encode only", which /interpolate uses for image inputs), and whether the view
-head should read the image's view from its code. Jobs of one batch
-share each graph run: all images go through the encoder together, all latents through
-the decoder together, and jobs asking for the same grid through the strand decoder
-together (in chunks that bound the upsampled features to about 128 MB).
+head should read the image's view from its code. Jobs of one batch share each graph run:
+all images go through the encoder together, all latents through the decoder together,
+and jobs asking for the same grid through the strand decoder together (in chunks that
+bound the upsampled features to about 128 MB).
 """
 
 from __future__ import annotations
