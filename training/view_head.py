@@ -41,13 +41,14 @@ def _samples(data_dir: str, split: str, limit: int) -> tuple[list, np.ndarray]:
 
     picks, views = [], []
     for path in shard_paths(data_dir):
-        with np.load(path) as f:
-            val = split_of(f["seeds"], 0.05)  # the training loop's own split
-            keep = val if split == "val" else ~val
-            for h in np.flatnonzero(keep):
-                for v in range(f["views"].shape[1]):
-                    picks.append((path, int(h), v))
-                    views.append(f["views"][h, v])
+        with np.load(path) as f:  # each f[key] decompresses its array again: read once
+            seeds, shard_views = f["seeds"], f["views"]
+        val = split_of(seeds, 0.05)  # the training loop's own split
+        keep = val if split == "val" else ~val
+        for h in np.flatnonzero(keep):
+            for v in range(shard_views.shape[1]):
+                picks.append((path, int(h), v))
+                views.append(shard_views[h, v])
         if len(picks) >= limit:
             break
     return picks[:limit], np.asarray(views[:limit], np.float64)

@@ -39,7 +39,7 @@ from hairnet.model_folder import ModelLoadError
 from hairnet.onnx_session import onnx_session
 from hairnet.scalp import Scalp
 
-from .view_head import ViewHead, features
+from .view_head import ViewHead, feature_width
 
 WIDE_CELLS = 8192  # strand-decoder calls over more feature cells (N·H·W) use `wide`
 
@@ -200,7 +200,7 @@ class HairNetModel:
                     f"expected {want[key]} (see {meta_path.name})"
                 )
         if self.view_head is not None:
-            width = len(features(z[0], np.zeros(contract.IMAGE_SHAPE, np.float32)))
+            width = feature_width(self.info.latent_dim)
             if self.view_head.weights[0].shape[0] != width:
                 raise ModelLoadError(
                     f"model file {Path(self.info.directory) / contract.VIEW_HEAD} reads "

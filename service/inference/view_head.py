@@ -50,6 +50,11 @@ def label_shares(image: np.ndarray) -> np.ndarray:
     return np.concatenate([share(label == LABEL_BODY), share(label == LABEL_HAIR)])
 
 
+def feature_width(latent_dim: int) -> int:
+    """The length of `features` for codes of `latent_dim` values."""
+    return latent_dim + 2 * SHARE_SIDE * SHARE_SIDE
+
+
 def features(latent: np.ndarray, image: np.ndarray) -> np.ndarray:
     """(D + 2·SHARE_SIDE²,) float32: the head's input for one sample.
 

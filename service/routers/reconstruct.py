@@ -100,14 +100,14 @@ async def reconstruct(
     data = await read_upload(image, "image", settings)
     mask_data = await read_upload(mask, "mask", settings)
     wants_view = fit or debug
-    # without a view head, the view is searched for from the label alone, beside the network
+    # the view head reads the view from the input's code (in the model worker); without
+    # one, it is searched for from the label alone, beside the network
+    read_view = wants_view and unseen and head is not None
     estimate = wants_view and unseen and head is None
     prepared, grid = await in_thread(
         ticket, prepare.prepare_job, runtime, data, mask_data, input, settings, debug, strands,
         given_view, wants_view and not estimate, pool=runtime.stages, stage="preprocess",
     )  # fmt: skip
-
-    read_view = wants_view and unseen and head is not None  # from the input's code
 
     async def model() -> tuple[StrandOutput, float]:
         t_queue = time.perf_counter()
