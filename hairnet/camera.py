@@ -13,7 +13,7 @@ at integer + 0.5, as OpenCV draws them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -49,6 +49,10 @@ class View:
 
 
 FRONT = View()
+VIEW_NAMES = tuple(f.name for f in fields(View))
+# (low, high) of every view `random_view` can draw, per VIEW_NAMES (short and long hair)
+RANDOM_VIEW_BOUNDS = ((-15.0, 15.0), (-90.0, 90.0), (-15.0, 15.0), (-0.1, 0.1), (-0.1, 0.1),
+                      (-0.6, 0.0))  # fmt: skip
 
 
 def random_view(rng: np.random.Generator, long_hair: bool = False) -> View:

@@ -19,6 +19,13 @@ LABEL_BODY = 0.5
 LABEL_HAIR = 1.0
 
 
+def label_shares(label: np.ndarray, value: float, side: int) -> np.ndarray:
+    """(side, side) float32: the share of each cell's pixels whose label is `value`, on a
+    side×side grid over a (256, 256) label channel (area-averaged)."""
+    mask = (np.asarray(label) == value).astype(np.float32)
+    return cv2.resize(mask, (side, side), interpolation=cv2.INTER_AREA)
+
+
 def direction_angle(dcol: np.ndarray, drow: np.ndarray) -> np.ndarray:
     """Undirected angle φ ∈ [0, π) of image-space vectors.
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from hairnet import model_folder as contract
 from hairnet import orientation
+from hairnet.camera import VIEW_NAMES
 
 BATCH = 16  # encoder batch
 
@@ -61,7 +62,7 @@ def encode(
     encoder beside the label's shares), and with `labels` their (N, 256, 256) labels."""
     from tqdm import tqdm
 
-    from service.inference.view_head import label_shares
+    from service.inference.view_head import features
 
     feats, kept = [], []
     by_shard: dict[Path, list] = {}
@@ -75,7 +76,7 @@ def encode(
         for s in range(0, len(inputs), BATCH):
             part = inputs[s : s + BATCH]
             z = model.encode(np.ascontiguousarray(part, np.float32))
-            feats += [np.concatenate([zi, label_shares(x)]) for zi, x in zip(z, part, strict=True)]
+            feats += [features(zi, x) for zi, x in zip(z, part, strict=True)]
             bar.update(len(part))
         if labels:  # copies: a slice would keep every shard's whole inputs alive
             kept += [x[2].copy() for x in inputs]
@@ -122,12 +123,10 @@ def fit(x: np.ndarray, y: np.ndarray, hidden: int, epochs: int, seed: int = 0):
 
 def errors(found: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:
     """Per view parameter: mean and median absolute error (degrees, metres)."""
-    from service.inference.view_head import NAMES
-
     e = np.abs(np.asarray(found) - truth)
     return {
         n: {"mean": round(float(e[:, i].mean()), 4), "median": round(float(np.median(e[:, i])), 4)}
-        for i, n in enumerate(NAMES)
+        for i, n in enumerate(VIEW_NAMES)
     }
 
 

@@ -25,29 +25,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from hairnet.camera import View
+from hairnet.camera import RANDOM_VIEW_BOUNDS, VIEW_NAMES, View
 from hairnet.model_folder import ModelLoadError
-from hairnet.orientation import LABEL_BODY, LABEL_HAIR
+from hairnet.orientation import LABEL_BODY, LABEL_HAIR, label_shares
 
 SHARE_SIDE = 16  # the label read at 16×16: enough for the body's place and scale
-NAMES = ("rx", "ry", "rz", "tx", "ty", "tz")
-# (low, high) each prediction is clipped to: SPEC §4's random views (hairnet.camera)
-LIMITS = np.array([[-15, 15], [-90, 90], [-15, 15], [-0.1, 0.1], [-0.1, 0.1], [-0.6, 0.0]])
+# (low, high) each prediction is clipped to: the views the head was trained on
+LIMITS = np.array(RANDOM_VIEW_BOUNDS)
 
 
-def label_shares(image: np.ndarray) -> np.ndarray:
+def body_and_hair_shares(image: np.ndarray) -> np.ndarray:
     """(2·SHARE_SIDE²,) float32: the share of body, then of hair pixels, of each cell of a
     SHARE_SIDE² grid over a (3, 256, 256) SPEC §5 input's label channel."""
     label = np.asarray(image[2])
-
-    def share(mask: np.ndarray) -> np.ndarray:
-        side = (SHARE_SIDE, SHARE_SIDE)
-        return cv2.resize(mask.astype(np.float32), side, interpolation=cv2.INTER_AREA).ravel()
-
-    return np.concatenate([share(label == LABEL_BODY), share(label == LABEL_HAIR)])
+    shares = [label_shares(label, v, SHARE_SIDE).ravel() for v in (LABEL_BODY, LABEL_HAIR)]
+    return np.concatenate(shares)
 
 
 def feature_width(latent_dim: int) -> int:
@@ -60,7 +54,7 @@ def features(latent: np.ndarray, image: np.ndarray) -> np.ndarray:
 
     latent : (D,) float32, the encoder's code of `image`; image : (3, 256, 256)
     """
-    return np.concatenate([np.asarray(latent, np.float32).ravel(), label_shares(image)])
+    return np.concatenate([np.asarray(latent, np.float32).ravel(), body_and_hair_shares(image)])
 
 
 def silu(x: np.ndarray) -> np.ndarray:
@@ -115,6 +109,6 @@ class ViewHead:
                 )
         except Exception as e:  # zip/key errors all mean the same here
             raise ModelLoadError(f"model file {path} is not a view head: {e}") from e
-        if not layers or head.weights[-1].shape[1] != len(NAMES):
+        if not layers or head.weights[-1].shape[1] != len(VIEW_NAMES):
             raise ModelLoadError(f"model file {path} is not a view head: it must give 6 values")
         return head

@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import threading
 
-import cv2
 import numpy as np
 
 from hairnet.bust import Bust
-from hairnet.camera import FOCAL_PX, View, camera_matrix
-from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY
+from hairnet.camera import FOCAL_PX, RANDOM_VIEW_BOUNDS, View, camera_matrix
+from hairnet.orientation import LABEL_BACKGROUND, LABEL_BODY, label_shares
 
 from . import camera_kernels
 
@@ -40,8 +39,6 @@ RANGES = {
     "tz": (-1.0, 0.5),
 }
 NAMES = tuple(RANGES)
-_SEARCH = {"rx": (-15, 15), "ry": (-90, 90), "rz": (-15, 15), "tx": (-0.1, 0.1),
-           "ty": (-0.1, 0.1), "tz": (-0.6, 0.0)}  # fmt: skip
 _STEPS = np.array([4.0, 6.0, 4.0, 0.02, 0.02, 0.06])
 _bank: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 _lock = threading.Lock()
@@ -103,10 +100,8 @@ def _weights(label: np.ndarray, size: int = SIZE) -> np.ndarray:
     """(2·size²,) float32: per bust pixel +1 on background, −1 on body; per face pixel
     ±FACE_WEIGHT on hair / body (a face is rarely all hidden by hair)."""
 
-    def share(mask: np.ndarray) -> np.ndarray:  # of each size-grid cell's pixels
-        return cv2.resize(mask.astype(np.float32), (size, size), interpolation=cv2.INTER_AREA)
-
-    body, background = share(label == LABEL_BODY), share(label == LABEL_BACKGROUND)
+    body = label_shares(label, LABEL_BODY, size)
+    background = label_shares(label, LABEL_BACKGROUND, size)
     hair = 1.0 - body - background
     w = np.concatenate([(background - body).ravel(), FACE_WEIGHT * (hair - body).ravel()])
     return w.astype(np.float32)
@@ -122,8 +117,7 @@ def estimate_view(image: np.ndarray, bust: Bust) -> View:
     grid, masks = _views_bank(bust)
     best = grid[int(np.argmin(masks @ _weights(label, BANK_SIZE)))].copy()
     ell = np.ascontiguousarray(bust.ellipsoids, np.float64)
-    lo = np.array([_SEARCH[n][0] for n in NAMES]) * 1.5
-    hi = np.array([_SEARCH[n][1] for n in NAMES]) * 1.5
+    lo, hi = np.array(RANDOM_VIEW_BOUNDS).T * 1.5
     hi[5] = 0.2
 
     w_maps = w.reshape(2, SIZE, SIZE)

@@ -6,11 +6,14 @@ import numpy as np
 
 from hairnet.camera import (
     FOCAL_PX,
+    RANDOM_VIEW_BOUNDS,
+    VIEW_NAMES,
     View,
     camera_matrix,
     model_matrix,
     pixel_rays,
     project,
+    random_view,
     rotation,
 )
 
@@ -78,3 +81,14 @@ def test_mirrored_view_sees_the_mirror_image():
     b, _ = project(p * [-1, 1, 1], v.mirrored())
     np.testing.assert_allclose(b[0, 0], 256 - a[0, 0], atol=1e-9)
     np.testing.assert_allclose(b[0, 1], a[0, 1], atol=1e-9)
+
+
+def test_random_views_fill_their_stated_bounds_and_stay_inside():
+    rng = np.random.default_rng(0)
+    drawn = np.array([random_view(rng, long_hair=i % 2 == 1).as_array() for i in range(4000)])
+    lo, hi = np.array(RANDOM_VIEW_BOUNDS).T
+    assert VIEW_NAMES == ("rx", "ry", "rz", "tx", "ty", "tz")
+    assert (drawn >= lo - 1e-6).all() and (drawn <= hi + 1e-6).all()
+    # the bounds are the draws' own: each end is approached (within 3% of its range)
+    span = hi - lo
+    assert (drawn.min(0) < lo + 0.03 * span).all() and (drawn.max(0) > hi - 0.03 * span).all()

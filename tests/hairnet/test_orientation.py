@@ -55,3 +55,16 @@ def test_smoothing_fills_pixels_without_weight():
     phi[10:14, 10:14] = 0.0
     out = o.smooth_directions(phi, w, 1.5)
     assert abs(out[12, 12] - 1.0) < 1e-3
+
+
+def test_label_shares_average_each_cell():
+    label = np.zeros((256, 256), np.float32)
+    label[:128, :64] = o.LABEL_HAIR  # the top left quarter's left half
+    label[200:, :] = o.LABEL_BODY
+    hair = o.label_shares(label, o.LABEL_HAIR, 2)
+    np.testing.assert_allclose(hair, [[0.5, 0.0], [0.0, 0.0]], atol=1e-6)
+    body = o.label_shares(label, o.LABEL_BODY, 16)
+    assert body.shape == (16, 16)
+    np.testing.assert_allclose(body[:12], 0.0, atol=1e-6)
+    np.testing.assert_allclose(body[13:], 1.0, atol=1e-6)
+    np.testing.assert_allclose(body[12], 0.5, atol=1e-6)  # rows 192–207: 200–207 are body

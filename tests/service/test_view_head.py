@@ -9,9 +9,10 @@ import shutil
 import numpy as np
 import pytest
 
+from hairnet.camera import VIEW_NAMES
 from hairnet.model_folder import VIEW_HEAD, ModelLoadError
 from service.inference.model import HairNetModel
-from service.inference.view_head import LIMITS, NAMES, ViewHead, features
+from service.inference.view_head import LIMITS, ViewHead, features
 from service.schemas import ReconstructResponse
 from tests.service.svc_helpers import upload, validated
 
@@ -23,7 +24,7 @@ def constant_head(width: int, view: np.ndarray, hidden: int = 8) -> ViewHead:
     (de-standardised by mean 0 and scale 1)."""
     rng = np.random.default_rng(0)
     w0 = rng.normal(0, 0.1, (width, hidden)).astype(np.float32)  # inputs do reach layer 2
-    w1 = np.zeros((hidden, len(NAMES)), np.float32)
+    w1 = np.zeros((hidden, len(VIEW_NAMES)), np.float32)
     return ViewHead((w0, w1), (np.zeros(hidden, np.float32), view.astype(np.float32)),
                     np.zeros(6), np.ones(6))  # fmt: skip
 
@@ -89,7 +90,7 @@ def test_without_a_view_the_heads_view_is_used_and_the_upload_fitted(headed, ori
     view = body["view"]
     assert body["fit"] is True and r.headers["x-fit"] == "true"
     assert view.pop("source") == "network"
-    np.testing.assert_allclose([view[n] for n in NAMES], A_VIEW, atol=1e-4)
+    np.testing.assert_allclose([view[n] for n in VIEW_NAMES], A_VIEW, atol=1e-4)
     assert "view" in body["timings"] and "fit" in body["timings"]
     unfitted = headed.post("/reconstruct", **upload(orientation_png, strands=500, fit=False))
     assert unfitted.json()["view"] is None
