@@ -50,8 +50,9 @@ def fit_metrics(
     """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on
     (with `fit_params`, a `FitParams`, or the service's defaults); the reprojection at
     `strands` strands when given (module doc), else at 32×32. With `estimated_view` the
-    fitting works in the view the service estimates from the label (an upload without a
-    `view` field); the scores stay in the true view.
+    network reads the upload's image and the fitting works in the view the service
+    estimates (an upload without a `view` field: the view head, else the label search);
+    the scores stay in the true view.
 
     returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
@@ -102,9 +103,11 @@ def fit_metrics(
     for start in range(0, len(samples), BATCH):
         chunk = samples[start : start + BATCH]
         raw = np.stack([ds.images[h, v] for h, v in chunk])
-        net_in = raw.astype(np.float32) / 255.0  # what training feeds the network
         # the label snapped to {0, 0.5, 1} as an uploaded orientation PNG's is
         inputs = [orientation.from_bgr8(x.transpose(1, 2, 0)) for x in raw]
+        # the true view: what training feeds the network (Table 2's figures); the
+        # estimated one: the upload's image, as the service feeds it and the head trained
+        net_in = np.stack(inputs) if estimated_view else raw.astype(np.float32) / 255.0
         codes = model.encode(net_in)
         features = model.decode(codes)
         positions, curvatures = model.strand_decode(features)
