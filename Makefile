@@ -64,12 +64,13 @@ pytest:
 openapi: setup
 	$(PY) -m service.openapi > openapi.yaml
 
-data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3) and the training set
+data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3, v4, v5) and the training set
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 2 --out data/test-v2
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 2 \
 	    --photo-fraction 1 --out data/test-v2-photo
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 3 --out data/test-v3
 	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 4 --out data/test-v4
+	$(PY) -m training.synth --count 200 --views 4 --seed 20181008 --generator 5 --out data/test-v5
 	$(PY) -m training.synth --count 10000 --views 4 --seed $(SEED) --generator $(GENERATOR) \
 	    --out $(TRAIN_DATA)
 
@@ -81,9 +82,11 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), data/train-v4-s7 seed 7
 # (chunk 11, 1.9.0), seed 8 of generator 4 (chunk 12 half width, stopped; chunk 13, 1.10.0,
 # the wide network's first, ~1.9 passes), seed 9 (chunk 14, 1.11.0, ~2.2 passes), seed 10
-# (chunk 15, not shipped: no gain by step 1,000, docs/TRAINING.md).
-SEED ?= 9
-GENERATOR ?= 4
+# (chunks 15–16, not shipped: no gain by step 1,000 at 5e-5, −0.09% at 2e-5), seed 11
+# (chunk 18, 2e-5). Seed 12 of generator 5 (curls that take their length from the strand,
+# docs/TRAINING.md) is the next set.
+SEED ?= 12
+GENERATOR ?= 5
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 # the weights a chunk starts from: an exported model folder (its lineage goes on)
 INIT ?= models/hairnet-v1
@@ -131,6 +134,9 @@ evaluate: setup-dev
 	if [ -d data/test-v4 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
 	    --data data/test-v4 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
 	    --out runs/eval/v4; fi
+	if [ -d data/test-v5 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
+	    --data data/test-v5 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
+	    --out runs/eval/v5; fi
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
@@ -138,12 +144,15 @@ card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md 
 	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
 	    $(if $(wildcard runs/eval/v1),--extra-eval "$(V1_HEADING)=runs/eval/v1") \
 	    $(if $(wildcard runs/eval/v3),--extra-eval "$(V3_HEADING)=runs/eval/v3") \
-	    $(if $(wildcard runs/eval/v4),--extra-eval "$(V4_HEADING)=runs/eval/v4")
+	    $(if $(wildcard runs/eval/v4),--extra-eval "$(V4_HEADING)=runs/eval/v4") \
+	    $(if $(wildcard runs/eval/v5),--extra-eval "$(V5_HEADING)=runs/eval/v5")
 PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \
     views, directions from the service's estimator on shaded renders)
 V1_HEADING := Generator v1's test split (data/test-v1, for continuity)
 V3_HEADING := Generator v3's test split (data/test-v3: more long hair in front of the body)
 V4_HEADING := Generator v4's test split (data/test-v4: front hair laid on the chest)
+V5_HEADING := Generator v5's test split (data/test-v5: v4's hairstyles, curls that take \
+    their length from the strand)
 
 bench: setup-dev
 	$(PY) -m bench.synth

@@ -28,7 +28,7 @@ from training.synth.styles import (
 # splits were made (data/test-v2): a change that alters them breaks every v2 comparison
 V2_TEST_STYLES = "a2e87148c349b207"
 # Style fields added since, with the values that grow generator 2's hairstyles as they were
-LATER_FIELDS = {"drape_forward": 0.2, "drape_comb_back": 1.0}
+LATER_FIELDS = {"drape_forward": 0.2, "drape_comb_back": 1.0, "curls_take_length": False}
 
 
 def styles_hash(generator: int) -> str:
@@ -114,3 +114,39 @@ def test_generator_4_lays_front_hair_on_the_chest():
         v4 += tips_in_front(style)
         v3 += tips_in_front(dataclasses.replace(style, **LATER_FIELDS))  # v2 and v3's values
     assert v4 > 1.5 * v3
+
+
+def test_generator_5_changes_only_what_a_curl_does_to_the_length():
+    for i in range(300):
+        a = random_style(np.random.default_rng([7, i]), generator=4)
+        b = random_style(np.random.default_rng([7, i]), generator=5)
+        assert dataclasses.replace(b, curls_take_length=False) == a
+        assert b.curls_take_length and not a.curls_take_length
+
+
+def _arc_and_reach(style: Style) -> tuple[np.ndarray, np.ndarray]:
+    """The grid strands' arc lengths and root-to-tip distances (metres)."""
+    hair = generate(style, np.random.default_rng(0), Bust(), dense=10)
+    grid = hair.grid[hair.mask]
+    arc = np.linalg.norm(np.diff(grid, axis=1), axis=-1).sum(axis=1)
+    return arc, np.linalg.norm(grid[:, -1] - grid[:, 0], axis=-1)
+
+
+def test_generator_5_curls_spend_the_strand_instead_of_adding_to_it():
+    """An M curly hairstyle grown as v4 and as v5: v4's curled strands are longer than
+    their class allows (and than the style's longest strand), v5's are not, and they
+    reach less far; straight hair grows the same in both."""
+    curly = random_style(np.random.default_rng(5), 5, 5)  # M curly
+    assert curly.curl_kind and curly.curls_take_length
+    arc4, reach4 = _arc_and_reach(dataclasses.replace(curly, curls_take_length=False))
+    arc5, reach5 = _arc_and_reach(curly)
+    assert arc4.max() > 1.3 * curly.max_length
+    assert arc5.max() <= curly.max_length * 1.01  # push-out may stretch a strand a little
+    assert np.median(arc5) < 0.8 * np.median(arc4)
+    assert np.median(reach5) < 0.9 * np.median(reach4)
+
+    straight = random_style(np.random.default_rng(5), 4, 5)  # M straight
+    a = generate(straight, np.random.default_rng(1), Bust(), dense=10).grid
+    b = generate(dataclasses.replace(straight, curls_take_length=False),
+                 np.random.default_rng(1), Bust(), dense=10).grid  # fmt: skip
+    assert np.array_equal(a, b)

@@ -30,7 +30,8 @@ from .sample_render import render
 from .styles import CLASSES, GENERATOR, random_style
 
 # generator versions (styles.py): 2 drapes, tucks, short cuts, a real class mix; 3 more long
-# hair in front of the body; 4 that hair laid on the chest (`DRAPES_BY_GENERATOR`)
+# hair in front of the body; 4 that hair laid on the chest (`DRAPES_BY_GENERATOR`); 5 curls
+# that take their length from the strand (`CURLS_TAKE_LENGTH_FROM`)
 MIRROR_FRACTION = 0.5  # share of hairstyles that are mirrored copies (paper §3.2)
 BLEND_FRACTION = 0.15  # share that blend two styles of one class (paper §3.2)
 TEST_SEED = 20181008  # the fixed test split: `--seed 20181008`; training never uses it

@@ -197,6 +197,8 @@ def grow(
     path = _clump(style, path, clump, len(clump_uv))
     if style.curl_kind:
         path = _curl(style, path, length, clump, len(clump_uv), rng)
+        if style.curls_take_length:
+            path = _cut_at_arc(path, length)
     strands = kernels.resample(path, POINTS)
     return finish(strands, bust)
 
@@ -230,6 +232,26 @@ def _curl(style: Style, path, length, c: np.ndarray, k: int, rng) -> np.ndarray:
     ramp = _smoothstep((arc - style.curl_start) / 0.03) * (0.7 + 0.6 * arc / length[:, None])
     theta = 2 * np.pi * arc / period[:, None] + phase[:, None]
     return kernels.curl(path, theta, radius[:, None] * ramp, style.curl_kind == 2)
+
+
+def _cut_at_arc(path: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Each curled strand cut where its arc length reaches its own `length`: the curls
+    spent part of the strand, which now ends nearer the root than the path it curls about.
+
+    path : (n, m, 3) float64, metres; length : (n,) metres
+    returns : (n, m, 3) float64; the points past the cut sit on the cut point (zero-length
+        segments, which the arc-length resampling skips)
+    """
+    seg = np.linalg.norm(np.diff(path, axis=1), axis=-1)  # (n, m-1)
+    cum = np.concatenate([np.zeros((len(path), 1)), np.cumsum(seg, axis=1)], axis=1)
+    cut = np.minimum(length, cum[:, -1])  # (n,)
+    # the segment the cut falls in: the last point at or before it, and the next one
+    j = np.clip((cum <= cut[:, None]).sum(axis=1) - 1, 0, path.shape[1] - 2)
+    rows = np.arange(len(path))
+    w = (cut - cum[rows, j]) / np.maximum(seg[rows, j], 1e-12)
+    end = path[rows, j] + np.clip(w, 0.0, 1.0)[:, None] * (path[rows, j + 1] - path[rows, j])
+    past = cum > cut[:, None]  # (n, m)
+    return np.where(past[..., None], end[:, None, :], path)
 
 
 def finish(strands: np.ndarray, bust: Bust) -> np.ndarray:

@@ -55,9 +55,9 @@ class Drapes:
 # third as common as in a real collection (docs/TRAINING.md), so long hair falls behind
 # less often, and a forward drape takes more of the side hair. v4: v3's forward-draping
 # strands still left the head combed backward and mostly hung behind the shoulders, so
-# they keep less of that combing and fall forward a little more. The tables are all a
-# version changes, so an older version's datasets are made again exactly (a test holds
-# v2's test split to its styles).
+# they keep less of that combing and fall forward a little more. These tables (and
+# CURLS_TAKE_LENGTH_FROM below) are all a version changes, so an older version's datasets
+# are made again exactly (a test holds v2's test split to its styles).
 DRAPES_BY_GENERATOR = {
     2: Drapes((0.40, 0.35, 0.20, 0.05), (0.30, 0.25, 0.30, 0.15), (0.65, 0.20, 0.10, 0.05),
               (-0.07, 0.02)),
@@ -66,7 +66,14 @@ DRAPES_BY_GENERATOR = {
     4: Drapes((0.25, 0.45, 0.20, 0.10), (0.20, 0.30, 0.35, 0.15), (0.50, 0.30, 0.10, 0.10),
               (-0.10, 0.02), forward=(0.2, 0.35), comb_back=0.3),
 }  # fmt: skip
-GENERATOR = 4  # the latest; `training.synth --generator` picks another
+# v5 keeps v4's drapes and changes what a curly strand's length means: up to v4 a curl was
+# added on top of a strand grown to the class length, so the curled strand was 1.5–2.4
+# times longer than its class (its arc length: SPEC §8 classes by the strands' length) and
+# reached as far as a straight one; from v5 the curl takes its length from the strand, as
+# curly hair does (it reaches less far than the same hair combed straight).
+DRAPES_BY_GENERATOR[5] = DRAPES_BY_GENERATOR[4]
+CURLS_TAKE_LENGTH_FROM = 5
+GENERATOR = 5  # the latest; `training.synth --generator` picks another
 
 
 def class_index(length: str, curly: bool) -> int:
@@ -79,7 +86,8 @@ class Style:
     """The parameters of one procedural hairstyle. Lengths in metres, angles in radians.
 
     class_id : index into CLASSES
-    max_length : length of the longest strand (before curling)
+    max_length : length of the longest strand (before curling; with `curls_take_length`
+        its arc length, curls included)
     nape_short, front_short : how much shorter strands are at the nape / the front (0–1)
     part_x : x of the parting, metres; part_strength 0 combs everything back
     comb_side, comb_back, comb_forward : weights of the combing directions
@@ -102,6 +110,8 @@ class Style:
     noise : per-strand direction randomness
     drape_forward : forward pull on the strands that fall in front (gravity's z, y is −1)
     drape_comb_back : share of the backward combing that those strands keep
+    curls_take_length : a curled strand is as long as a straight one would be (its curls
+        shorten its reach), not longer (generator v5 on)
     """
 
     class_id: int
@@ -134,6 +144,7 @@ class Style:
     noise: float
     drape_forward: float = 0.2
     drape_comb_back: float = 1.0
+    curls_take_length: bool = False
 
     @property
     def name(self) -> str:
@@ -248,4 +259,5 @@ def random_style(
         # drawn last, and only when it is a range: older versions' streams stay as they were
         drape_forward=float(u(*drapes.forward) if np.ptp(drapes.forward) else drapes.forward[0]),
         drape_comb_back=drapes.comb_back,
+        curls_take_length=generator >= CURLS_TAKE_LENGTH_FROM,  # no draw: v4's streams
     )
