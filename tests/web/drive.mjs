@@ -249,6 +249,12 @@ async function main() {
       mkdirSync(dirname(cfg.mask_screenshot), { recursive: true });
       await page.locator('#mask-editor').screenshot({ path: cfg.mask_screenshot });
     }
+    if (cfg.screenshot) { // the whole page with the automatic mask's answer, before the edits
+      await page.waitForSelector('#debug-img:not([hidden])', { timeout: TIMEOUT });
+      await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+      mkdirSync(dirname(cfg.screenshot), { recursive: true });
+      await page.screenshot({ path: cfg.screenshot, fullPage: true });
+    }
     await page.click('#mask-clear-all');
     result.mask_cleared = await ed();
     await page.evaluate(() => { // the slider, as a user moves it
@@ -292,13 +298,8 @@ async function main() {
     if (!sent) throw new Error('"Run again with this mask" sent no request');
     result.steps.push(step);
 
-    step = 'screenshot';
+    step = 'screenshot'; // the masked run's stage images arrive too
     await page.waitForSelector('#debug-img:not([hidden])', { timeout: TIMEOUT });
-    await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
-    if (cfg.screenshot) {
-      mkdirSync(dirname(cfg.screenshot), { recursive: true });
-      await page.screenshot({ path: cfg.screenshot, fullPage: true });
-    }
     result.steps.push(step);
     step = 'done';
   } finally {
