@@ -82,9 +82,9 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # data/train-v4-s6 seed 6 of generator 4 (chunk 10, not shipped), data/train-v4-s7 seed 7
 # (chunk 11, 1.9.0), seed 8 of generator 4 (chunk 12 half width, stopped; chunk 13, 1.10.0,
 # the wide network's first, ~1.9 passes), seed 9 (chunk 14, 1.11.0, ~2.2 passes), seed 10
-# (chunks 15–16, not shipped: no gain by step 1,000 at 5e-5, −0.09% at 2e-5), seed 11
-# (chunk 18, 2e-5). Seed 12 of generator 5 (curls that take their length from the strand,
-# docs/TRAINING.md) is the next set.
+# (chunks 15–16, not shipped: no gain by step 1,000 at 5e-5, −0.09% at 2e-5); seed 12 of
+# generator 5 (curls that take their length from the strand, docs/TRAINING.md: chunk 18,
+# 1.12.0, ~1.1 passes).
 SEED ?= 12
 GENERATOR ?= 5
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
