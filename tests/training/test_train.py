@@ -289,10 +289,12 @@ def test_fit_metrics_both_ways(exported, test_shards):
     # the fitting did something to the answers it was given
     assert r["per_sample"]["on"]["visible_m"] != r["per_sample"]["off"]["visible_m"]
     assert "| silhouette IoU |" in fit_markdown(r)
-    # fitted in the view told from the label: the unfitted answers are the same, the fitted
-    # ones move with the view they were fitted in
+    # fitted in the view the service estimates: the network reads the upload's image (the
+    # label snapped to its three values, within 8-bit rounding of the render), so the
+    # unfitted answers are nearly the same; the fitted ones move with the view
     e = fit_metrics(str(folder), str(test_shards), max_samples=4, estimated_view=True)
-    assert e["per_sample"]["off"] == r["per_sample"]["off"]
+    for metric, values in r["per_sample"]["off"].items():
+        np.testing.assert_allclose(e["per_sample"]["off"][metric], values, rtol=1e-3)
     assert e["per_sample"]["on"]["visible_m"] != r["per_sample"]["on"]["visible_m"]
 
 
