@@ -12,6 +12,7 @@ import pytest
 
 from hairnet.bust import Bust
 from hairnet.scalp import grid_scalp
+from hairnet.strands import lengths
 from training.synth.dataset import TEST_SEED, Recipe, write_dataset
 from training.synth.grow import generate
 from training.synth.stats import hairstyle_stats
@@ -128,8 +129,7 @@ def _arc_and_reach(style: Style) -> tuple[np.ndarray, np.ndarray]:
     """The grid strands' arc lengths and root-to-tip distances (metres)."""
     hair = generate(style, np.random.default_rng(0), Bust(), dense=10)
     grid = hair.grid[hair.mask]
-    arc = np.linalg.norm(np.diff(grid, axis=1), axis=-1).sum(axis=1)
-    return arc, np.linalg.norm(grid[:, -1] - grid[:, 0], axis=-1)
+    return lengths(grid), np.linalg.norm(grid[:, -1] - grid[:, 0], axis=-1)
 
 
 def test_generator_5_curls_spend_the_strand_instead_of_adding_to_it():
