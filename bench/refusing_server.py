@@ -1,7 +1,7 @@
 """An HTTP server that answers every request at its head and does nothing else: the burst
 client's own floor (issue 14).
 
-    python -m bench.refusing_server PORT
+    python -m bench.refusing_server PORT [uvloop|asyncio]
 
 POST → a 503 with `Retry-After: 1` and a JSON body the size of the service's; GET → a
 200 (for the /healthz prober); the connection is closed after each answer. The same
@@ -43,4 +43,9 @@ async def serve(port: int) -> None:
 
 
 if __name__ == "__main__":
-    asyncio.run(serve(int(sys.argv[1])))
+    if (sys.argv[2:] or ["uvloop"])[0] == "uvloop":
+        import uvloop
+
+        uvloop.run(serve(int(sys.argv[1])))
+    else:
+        asyncio.run(serve(int(sys.argv[1])))

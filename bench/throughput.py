@@ -12,7 +12,8 @@ together), against the service with its default admission settings, once with
 `Expect: 100-continue` (the body follows the server's go-ahead) and once without; per N: the
 answers by status, their latencies (p50 / p99 / max), how many 503s carried Retry-After,
 and /healthz latency polled during the burst; then the same bursts against
-`bench/refusing_server.py`, which answers every head at once: the client's own floor.
+`bench/refusing_server.py`, which answers every head at once on uvloop as uvicorn
+serves the service: the client's own floor.
 `--hostile`: the bad-input catalogue
 (tests/service/bad_inputs.py), slow-header connections and an oversized header, while
 /healthz is polled; its p50 / p99 / max.
@@ -212,12 +213,14 @@ class Prober:
         )
 
 
-def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
+def burst(url: str, n: int, strands: int, fmt: str, expect: bool, loop: str = "uvloop") -> None:
     """N portrait requests at once; prints status counts and latencies.
 
     One asyncio client thread: the N connections are opened first, then every request is
     written in one go, and each latency runs from its write to the end of its answer. (A
     thread per request spent the cores the service needs and timed its own scheduling.)
+    `loop`: the client's event loop, "uvloop" (the one uvicorn serves with, and the
+    cheaper for the client's hundreds of sockets) or "asyncio".
     `expect`: each request sends `Expect: 100-continue` and its body only after the
     `100 Continue` (as curl does for large uploads), so a refused request sends no body;
     without it this one client writes all N bodies (≈ 100 KB each) before it reads, and
@@ -271,13 +274,17 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
         results = await asyncio.gather(*(one(r, w) for r, w in conns))
         return list(results), time.monotonic() - t0
 
-    with Prober(url) as probe:
-        results, wall = asyncio.run(run())
+    factory = _loop_factory(loop)
+    with Prober(url) as probe, asyncio.Runner(loop_factory=factory) as runner:
+        results, wall = runner.run(run())
     counts: dict = {}
     for status, _, _ in results:
         counts[status] = counts.get(status, 0) + 1
     how = "Expect: 100-continue" if expect else "head and body in one write"
-    print(f"burst of {n} ({strands} strands, {fmt}; {how}), all answered in {wall:.1f} s: {counts}")
+    print(
+        f"burst of {n} ({strands} strands, {fmt}; {how}; {loop} client), "
+        f"all answered in {wall:.1f} s: {counts}"
+    )
     for status in sorted(counts, key=str):
         lat = [1000 * r[1] for r in results if r[0] == status]
         extra = ""
@@ -292,16 +299,24 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
     print(f"  {probe.summary()}")
 
 
+def _loop_factory(loop: str) -> Callable | None:
+    if loop == "asyncio":
+        return None
+    import uvloop
+
+    return uvloop.new_event_loop
+
+
 @contextlib.contextmanager
-def refusing_server():
-    """`python -m bench.refusing_server` on a free port; yields its URL."""
+def refusing_server(loop: str = "uvloop"):
+    """`python -m bench.refusing_server` on a free port, serving on `loop`; yields its URL."""
     import subprocess
     import sys
 
     from tests.harness import free_port, wait_until
 
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "bench.refusing_server", str(port)])
+    proc = subprocess.Popen([sys.executable, "-m", "bench.refusing_server", str(port), loop])
     url = f"http://127.0.0.1:{port}"
     try:
         wait_until(lambda: _answers(url), 30, "bench.refusing_server")
@@ -377,6 +392,10 @@ def main() -> None:
     )
     p.add_argument("--burst", default=None, help="comma-separated N: N photo requests at once")
     p.add_argument("--hostile", action="store_true", help="with --burst: the hostile suite too")
+    p.add_argument(
+        "--client-loop", default="uvloop", choices=("uvloop", "asyncio"),
+        help="with --burst: the burst client's event loop",
+    )  # fmt: skip
     a = p.parse_args()
     folder = model_dir(a.model)
     if a.burst:
@@ -387,7 +406,7 @@ def main() -> None:
             burst(server.url, 4, a.strands, a.format, expect=True)  # warm
             for n in sizes:
                 for expect in (True, False):
-                    burst(server.url, n, a.strands, a.format, expect)
+                    burst(server.url, n, a.strands, a.format, expect, a.client_loop)
                     time.sleep(2)
             if a.hostile:
                 hostile(server.url)
@@ -395,7 +414,7 @@ def main() -> None:
         with refusing_server() as url:
             for n in sizes:
                 for expect in (True, False):
-                    burst(url, n, a.strands, a.format, expect)
+                    burst(url, n, a.strands, a.format, expect, a.client_loop)
         return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
