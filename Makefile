@@ -120,23 +120,18 @@ export: setup-dev  # the shipped model is kept as runs/previous, the baseline of
 view-head: setup-dev  # the view head of models/hairnet-v1, on its encoder (about 10 min)
 	$(PY) -m training.view_head models/hairnet-v1 $(TRAIN_DATA)
 
+# the shipped model against runs/previous and the baselines, plain and mirror-averaged (the
+# service's default answer: service/inference/mirror_average.py); test-v1 is generator v1's
+# split, made from a worktree at e391328
+EVALUATE = $(PY) -m training.evaluate --model models/hairnet-v1 --mirror-average \
+    --train-data $(TRAIN_DATA) --ablation previous=runs/previous
 evaluate: setup-dev
-	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2 \
-	    --train-data $(TRAIN_DATA) --ablation previous=runs/previous --fit
-	$(PY) -m training.evaluate --model models/hairnet-v1 --data data/test-v2-photo \
-	    --train-data $(TRAIN_DATA) --ablation previous=runs/previous --out runs/eval/photo
-	if [ -d data/test-v1 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
-	    --data data/test-v1 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
-	    --out runs/eval/v1; fi  # generator v1's split, made from a worktree at e391328
-	if [ -d data/test-v3 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
-	    --data data/test-v3 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
-	    --out runs/eval/v3; fi
-	if [ -d data/test-v4 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
-	    --data data/test-v4 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
-	    --out runs/eval/v4; fi
-	if [ -d data/test-v5 ]; then $(PY) -m training.evaluate --model models/hairnet-v1 \
-	    --data data/test-v5 --train-data $(TRAIN_DATA) --ablation previous=runs/previous \
-	    --out runs/eval/v5; fi
+	$(EVALUATE) --data data/test-v2 --fit
+	$(EVALUATE) --data data/test-v2-photo --out runs/eval/photo
+	if [ -d data/test-v1 ]; then $(EVALUATE) --data data/test-v1 --out runs/eval/v1; fi
+	if [ -d data/test-v3 ]; then $(EVALUATE) --data data/test-v3 --out runs/eval/v3; fi
+	if [ -d data/test-v4 ]; then $(EVALUATE) --data data/test-v4 --out runs/eval/v4; fi
+	if [ -d data/test-v5 ]; then $(EVALUATE) --data data/test-v5 --out runs/eval/v5; fi
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \

@@ -160,6 +160,9 @@ paths:
                 latents:
                   type: string
                   description: JSON list of latent codes.
+                mirror_latents:
+                  type: string
+                  description: JSON list of the latents' mirror codes (their answers' `mirror_latent`).
                 weights:
                   type: string
                   description: JSON list of weights.
@@ -369,6 +372,14 @@ components:
             `view` with input=orientation) or read by the model''s view head (an orientation image without
             `view`); a model without a view head fits such an image only with fit=true, in a view searched
             for from its label, which on validation renders made answers worse.'
+        mirror:
+          anyOf:
+          - type: boolean
+          - type: 'null'
+          title: Mirror
+          description: 'Average the strands with those the network gives the mirror image, mirrored back
+            (docs/SERVICE.md, Mirror averaging): a lower error for one more encoder, decoder and 32×32
+            strand-decoder pass. Default: the service''s `HAIRNET_MIRROR_AVERAGE` (on).'
         view:
           anyOf:
           - type: string
@@ -466,6 +477,14 @@ components:
             type: number
           type: array
           title: Latent
+        mirror_latent:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Mirror Latent
+          description: The blend of the mirror codes, for a mirror-averaged frame.
         strands:
           items:
             items:
@@ -650,6 +669,15 @@ components:
           type: array
           title: Latent
           description: The hairstyle's code z, for /interpolate.
+        mirror_latent:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Mirror Latent
+          description: 'The mirror image''s code, when the strands were mirror-averaged (also the `X-Mirror-Latent`
+            header): with `latent`, for /interpolate''s `mirror_latents`.'
         strands:
           items:
             items:
@@ -757,6 +785,19 @@ components:
           default: null
           description: Latent codes z (each `latent_dim` values in [-1, 1]).
           title: Latents
+        mirror_latents:
+          anyOf:
+          - items:
+              items:
+                type: number
+              type: array
+            type: array
+          - type: 'null'
+          default: null
+          description: 'With `latents`: each one''s `mirror_latent` from its answer. Then every frame
+            is mirror-averaged as /reconstruct''s answers are, so a weight of 1 gives back that answer;
+            without them frames decode `latents` alone.'
+          title: Mirror Latents
         weights:
           anyOf:
           - items:

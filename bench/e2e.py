@@ -1,14 +1,15 @@
 """End-to-end /reconstruct latency at 1K, 9K and 30K strands with a binary format.
 
     python -m bench.e2e [--model DIR] [--precision fp32|int8] [--format data] [-n 20]
-        [--fit true|false|both] [--view rx,ry,rz,tx,ty,tz]
+        [--fit true|false|both] [--mirror true|false|both] [--view rx,ry,rz,tx,ty,tz]
 
 Starts `python -m service` on 127.0.0.1, sends one request at a time (an orientation
 image, so the figures are the network and reconstruction, not the photo preprocessing;
 `--photo` uses skimage's astronaut portrait instead) and prints p50 / p95 of the whole
 request, measured by the client, and the median of each stage from the Server-Timing
 header, and the service's peak resident memory so far. `--fit both` runs every density
-with fit off and on, alternating request by request (same run, same load); `--view`
+with fit off and on, alternating request by request (same run, same load), and so does
+`--mirror both` with mirror averaging off and on (the form field `mirror`); `--view`
 sends the orientation image's view (else the service estimates it, the `view` stage).
 Targets on 2 cores (issue 5): p50 ≤ 150 ms at 1K strands, ≤ 500 ms at 30K.
 """
@@ -38,6 +39,7 @@ def main() -> None:
     p.add_argument("--photo", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime threads a run")
     p.add_argument("--fit", default="true", choices=["true", "false", "both"])
+    p.add_argument("--mirror", default="true", choices=["true", "false", "both"])
     p.add_argument("--view", default=None, help="view field for the orientation image")
     a = p.parse_args()
     folder = model_dir(a.model)
@@ -56,28 +58,32 @@ def main() -> None:
     print(
         f"model {folder} ({a.precision}), format {a.format}, refine {a.refine}, "
         f"{'photo' if a.photo else 'orientation input'}, {a.n} requests each, fit {a.fit}, "
-        f"{a.threads} threads"
+        f"mirror {a.mirror}, {a.threads} threads"
     )
     print(
-        f"{'strands':>8} {'fit':>5} {'p50 ms':>8} {'p95 ms':>8}  "
+        f"{'strands':>8} {'fit':>5} {'mirror':>6} {'p50 ms':>8} {'p95 ms':>8}  "
         + " ".join(f"{s:>8.8}" for s in STAGES)
         + f" {'peak RSS':>9}"
     )
     with service(env) as server, httpx.Client(timeout=120) as client:
         url = server.url
-        modes = ["false", "true"] if a.fit == "both" else [a.fit]
+        both = ["false", "true"]
+        modes = [
+            (fit, mirror)
+            for fit in (both if a.fit == "both" else [a.fit])
+            for mirror in (both if a.mirror == "both" else [a.mirror])
+        ]
         for count in map(int, a.strands.split(",")):
             base = {**data, "strands": str(count), "format": a.format, "refine": a.refine}
+            fields = {m: {**base, "fit": m[0], "mirror": m[1]} for m in modes}
             total = {m: [] for m in modes}
             stages = {m: {s: [] for s in STAGES} for m in modes}
             for m in modes:  # warm
-                client.post(url + "/reconstruct", files={"image": image}, data={**base, "fit": m})
+                client.post(url + "/reconstruct", files={"image": image}, data=fields[m])
             for _ in range(a.n):
                 for m in modes:
                     t0 = time.perf_counter()
-                    r = client.post(
-                        url + "/reconstruct", files={"image": image}, data={**base, "fit": m}
-                    )
+                    r = client.post(url + "/reconstruct", files={"image": image}, data=fields[m])
                     total[m].append(1000 * (time.perf_counter() - t0))
                     r.raise_for_status()
                     timing = server_timing(r.headers["server-timing"])
@@ -85,7 +91,8 @@ def main() -> None:
                         stages[m][s].append(timing.get(s, 0.0))
             for m in modes:
                 print(
-                    f"{count:>8} {m:>5} {pct(total[m], 50):>8.1f} {pct(total[m], 95):>8.1f}  "
+                    f"{count:>8} {m[0]:>5} {m[1]:>6} {pct(total[m], 50):>8.1f} "
+                    f"{pct(total[m], 95):>8.1f}  "
                     + " ".join(f"{statistics.median(stages[m][s]):>8.1f}" for s in STAGES)
                     + f" {server.peak_rss_mb():>6.0f} MB"
                 )

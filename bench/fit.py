@@ -4,9 +4,10 @@
 
 For every photo (JPEG/PNG) in --photos, and scikit-image's astronaut portrait (the
 tests' other photo, tests/data/README.md): the service's preprocessing (its own
-orientation image and head-pose view), the network at each --strands density (1K), the
-answer unfitted and fitted with one and with two passes (`HAIRNET_FIT_RETRACE`: the
-service traces photos twice by default), and the reprojection of each in that view
+orientation image and head-pose view), the network at each --strands density (1K;
+mirror-averaged as the service answers, `HAIRNET_MIRROR_AVERAGE`), the answer unfitted
+and fitted with one and with two passes (`HAIRNET_FIT_RETRACE`: the service traces
+photos twice by default), and the reprojection of each in that view
 against the photo's own hair region (silhouette IoU, orientation error in degrees:
 `service.reconstruct.reprojection.reprojection`). Then, on the first photo, the latency
 of the reconstruction stage with fit off and on (as the service fits photos) at 1K and
@@ -56,6 +57,7 @@ def main() -> None:
         return Runtime(changed, model, None, grids, None, pipeline_params(), {})
 
     runtime = with_retrace(settings.fit_retrace)  # as the service fits
+    mirror = settings.mirror_average  # and answers
     once, twice = with_retrace("never"), with_retrace("always")
     fit.warm_up()
     photos = {
@@ -78,7 +80,8 @@ def main() -> None:
         target = deliver.FitTarget(image, view, photo=True)
         for count in a.strands:
             grid = grids(count)
-            out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
+            job = StrandJob(image=image, grid=grid, mirror_average=mirror)
+            out = run_batch(model, [job])[0]
             answers = [deliver.finish(runtime, out, grid, True)] + [
                 deliver.finish(rt, out, grid, True, deliver.fit_change(rt, out, grid, target))
                 for rt in (once, twice)
@@ -96,7 +99,8 @@ def main() -> None:
     print(f"{'strands':>8} {'off':>8} {'on':>8} {'fit':>8} {'added':>8}")
     for count in (1024, 9000):
         grid = grids(count)
-        out = run_batch(model, [StrandJob(image=image, grid=grid)])[0]
+        job = StrandJob(image=image, grid=grid, mirror_average=mirror)
+        out = run_batch(model, [job])[0]
         t_off, t_on, t_fit = [], [], []
         for _ in range(a.n):
             t0 = time.perf_counter()

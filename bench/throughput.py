@@ -68,7 +68,7 @@ def ceilings(
     model = HairNetModel.load(folder, precision, threads, 1)
     grid = GridCache(model.bust, model.scalp)(strands)
     image = orientation_upload(orientation_png())
-    jobs = [StrandJob(image=image, grid=grid)] * batch
+    jobs = [StrandJob(image=image, grid=grid, mirror_average=True)] * batch  # the default
     run_batch(model, jobs)  # warm
     params = RefineParams()
 

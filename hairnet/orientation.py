@@ -64,6 +64,23 @@ def decode(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(label == LABEL_HAIR, phi, 0.0).astype(np.float32), label
 
 
+def mirror(image: np.ndarray) -> np.ndarray:
+    """The input seen in the mirror x → −x: columns reversed, φ → π − φ.
+
+    The SPEC camera sits on the x = 0 plane and the bust is symmetric, so this is the
+    input of the mirrored hairstyle in the mirrored view: φ → π − φ turns cos φ's sign
+    (channel 0 becomes 1 − channel 0 on hair) and keeps sin φ.
+
+    image : (3, H, W) float in [0, 1], or uint8 × 255 (the training shards' storage)
+    returns : a new array, same shape and dtype
+    """
+    full = 255 if image.dtype == np.uint8 else 1.0  # LABEL_HAIR in the array's scale
+    out = image[:, :, ::-1].copy()
+    hair = out[2] == full
+    out[0] = np.where(hair, full - out[0], out[0])
+    return out
+
+
 def to_bgr8(image: np.ndarray) -> np.ndarray:
     """The official HairNet tools' storage: (H, W, 3) uint8 with B = ch0, G = ch1, R = label."""
     return np.round(np.clip(image, 0, 1).transpose(1, 2, 0) * 255).astype(np.uint8)

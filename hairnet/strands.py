@@ -134,3 +134,17 @@ def mirror_x(strands: np.ndarray) -> np.ndarray:
     out = np.array(strands, copy=True)
     out[..., 0] *= -1
     return out
+
+
+def mirror_maps(positions: np.ndarray, curvatures: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The strand decoder's maps of a hairstyle mirrored through x = 0: the grid's columns
+    reversed (u → 1 − u: the scalp grid is symmetric) and x negated; curvature, a
+    magnitude, only moves with its strand.
+
+    positions : (N, 3·POINTS, H, W) root-relative metres, row 3j + axis holds point j
+    curvatures : (N, POINTS, H, W)
+    returns : new arrays, same shapes
+    """
+    p = positions[..., ::-1].copy()
+    p[:, 0::3] *= -1
+    return p, curvatures[..., ::-1].copy()

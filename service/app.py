@@ -95,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "X-Model-Version",
                 "X-Strand-Count",
                 "X-Latent",
+                "X-Mirror-Latent",
                 "Server-Timing",
                 "Content-Disposition",
                 "Retry-After",

@@ -56,19 +56,20 @@ def frame_weights(req: InterpolateRequest, k: int, settings: Settings) -> np.nda
     return np.full((1, k), 1.0 / k)
 
 
-def check_latents(latents: list[list[float]], dim: int) -> np.ndarray:
-    """(k, D) float32 codes, checked: length D, values in [-1, 1] (tanh range)."""
+def check_latents(latents: list[list[float]], dim: int, name: str = "latents") -> np.ndarray:
+    """(k, D) float32 codes, checked: length D, values in [-1, 1] (tanh range); `name`
+    is the field's, for the messages."""
     for i, z in enumerate(latents):
         if len(z) != dim:
-            raise invalid(f"latents[{i}] has {len(z)} values; this model's codes have {dim}")
+            raise invalid(f"{name}[{i}] has {len(z)} values; this model's codes have {dim}")
     arr = np.asarray(latents, np.float64).reshape(len(latents), dim)
     if not np.isfinite(arr).all():  # pragma: no cover - refused by the schema already
-        raise invalid("latents must be finite numbers (no NaN or infinity)")
+        raise invalid(f"{name} must be finite numbers (no NaN or infinity)")
     bad = np.abs(arr) > 1 + LATENT_TOLERANCE
     if bad.any():
         i, j = map(int, np.argwhere(bad)[0])
         raise invalid(
-            f"latents[{i}][{j}] = {arr[i, j]:g} lies outside [-1, 1], the range of the "
+            f"{name}[{i}][{j}] = {arr[i, j]:g} lies outside [-1, 1], the range of the "
             "encoder's codes"
         )
     return np.clip(arr, -1, 1).astype(np.float32)

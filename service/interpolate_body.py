@@ -1,6 +1,7 @@
 """The body of `POST /interpolate`, read: JSON (`InterpolateRequest`), or multipart with
-the same fields as form fields (`latents`, `weights`, `corners` as JSON text) and one
-`images` file per hairstyle (plus `input=orientation` if they are SPEC §5 PNGs)."""
+the same fields as form fields (`latents`, `mirror_latents`, `weights`, `corners` as JSON
+text) and one `images` file per hairstyle (plus `input=orientation` if they are SPEC §5
+PNGs)."""
 
 from __future__ import annotations
 
@@ -33,6 +34,11 @@ FORM_SCHEMA = {
     "properties": {
         "images": {"type": "array", "items": {"type": "string", "format": "binary"}},
         "latents": {"type": "string", "description": "JSON list of latent codes."},
+        "mirror_latents": {
+            "type": "string",
+            "description": "JSON list of the latents' mirror codes (their answers' "
+            "`mirror_latent`).",
+        },
         "weights": {"type": "string", "description": "JSON list of weights."},
         "corners": {"type": "string", "description": "JSON [s, t]."},
         "steps": {"type": "integer"},
@@ -71,7 +77,7 @@ def _parse_json(body: bytes) -> InterpolateRequest:
 
 def _parse_form_fields(form) -> InterpolateRequest:
     """The form's fields: scalars read from their text (as form fields are), the JSON
-    fields (latents, weights, corners) with their JSON types exact."""
+    fields (latents, mirror_latents, weights, corners) with their JSON types exact."""
     fields: dict[str, Any] = {}
     problems = []
     for name, adapter in _FORM_SCALARS.items():
@@ -86,7 +92,7 @@ def _parse_form_fields(form) -> InterpolateRequest:
             problems += [{**x, "loc": ("body", name, *x["loc"])} for x in e.errors()]
     if problems:
         raise RequestValidationError(problems)
-    for name in ("latents", "weights", "corners"):
+    for name in ("latents", "mirror_latents", "weights", "corners"):
         value = _json_field(form, name)
         if value is not None:
             fields[name] = value

@@ -149,7 +149,8 @@ class Runtime:
         image = np.zeros(IMAGE_SHAPE, np.float32)
         image[2, 64:192, 64:192] = 1.0
         deadline = time.monotonic() + max(self.settings.request_timeout_s, 60.0)
-        jobs = [StrandJob(image=image, grid=grid)] * min(2, self.settings.max_batch)
+        job = StrandJob(image=image, grid=grid, mirror_average=self.settings.mirror_average)
+        jobs = [job] * min(2, self.settings.max_batch)
         await self.batcher.submit_many(jobs, deadline)
         run = self.pools.run if self.pools is not None else asyncio.to_thread
         await run(self.model.warm_up)  # every session of both thread sets

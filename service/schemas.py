@@ -116,6 +116,11 @@ class ReconstructResponse(BaseModel):
     grid: Grid
     timings: dict[str, float] = Field(description="Milliseconds per stage, and `total`.")
     latent: list[float] = Field(description="The hairstyle's code z, for /interpolate.")
+    mirror_latent: list[float] | None = Field(
+        None,
+        description="The mirror image's code, when the strands were mirror-averaged (also "
+        "the `X-Mirror-Latent` header): with `latent`, for /interpolate's `mirror_latents`.",
+    )
     strands: list[list[Point]] = Field(
         description="Strands, root first, [x, y, z] in metres, SPEC frame (y up, face +z)."
     )
@@ -142,6 +147,12 @@ class InterpolateRequest(BaseModel):
     latents: list[list[float]] | None = Field(
         None, description="Latent codes z (each `latent_dim` values in [-1, 1])."
     )
+    mirror_latents: list[list[float]] | None = Field(
+        None,
+        description="With `latents`: each one's `mirror_latent` from its answer. Then every "
+        "frame is mirror-averaged as /reconstruct's answers are, so a weight of 1 gives "
+        "back that answer; without them frames decode `latents` alone.",
+    )
     weights: list[float] | None = Field(None, description="One weight ≥ 0 per hairstyle.")
     corners: tuple[float, float] | None = Field(
         None, description="[s, t] in [0, 1]² for four hairstyles."
@@ -161,6 +172,9 @@ class InterpolateRequest(BaseModel):
 class Frame(BaseModel):
     weights: list[float] = Field(description="Weight of each input hairstyle in this frame.")
     latent: list[float]
+    mirror_latent: list[float] | None = Field(
+        None, description="The blend of the mirror codes, for a mirror-averaged frame."
+    )
     strands: list[list[Point]]
 
 

@@ -170,6 +170,14 @@ class Settings(AccessSettings):
         "costs most of the fitting stage again.",
     )
 
+    mirror_average: bool = Field(
+        True,
+        description="Average an image's strands with those of its mirror image, mirrored back "
+        "(`service.inference.mirror_average`): a second encoder, decoder and 32×32 "
+        "strand-decoder pass for a lower error (docs/BENCHMARKS.md). /reconstruct only; "
+        "/interpolate decodes its blended codes as they are.",
+    )
+
     # ---------------------------------------------------------------- edge (uvicorn)
     max_header_bytes: int = Field(
         65_536,

@@ -21,7 +21,7 @@ from .error_answers import ServiceError, invalid
 from .settings import Settings
 
 RECONSTRUCT_FIELDS = frozenset(
-    {"image", "mask", "strands", "format", "refine", "debug", "input", "bust", "fit", "view"}
+    "image mask strands format refine debug input bust fit view mirror".split()
 )
 
 

@@ -27,6 +27,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from hairnet import orientation
+
 
 def shard_paths(root: str | Path) -> list[Path]:
     paths = sorted(Path(root).glob("shard-*.npz"))
@@ -175,9 +177,7 @@ def mirror(
     (100, 32, 32)
     returns : new arrays, same shapes and dtypes
     """
-    image = image[:, :, ::-1].copy()
-    hair = image[2] == 255  # label 1.0
-    image[0] = np.where(hair, 255 - image[0], image[0])  # 0.5 + 0.5 cos(π − φ) = 1 − c0
+    image = orientation.mirror(image)
     offsets = offsets[..., ::-1].copy()
     offsets[:, 0] *= -1
     return image, offsets, curvatures[..., ::-1].copy(), visibility[..., ::-1].copy()

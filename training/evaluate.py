@@ -23,7 +23,9 @@ Baselines, both from the training shards (`--train-data`):
         prediction is the nearest training sample's hairstyle;
     average hairstyle: one fixed answer for every input, the mean training offsets at
         every root. A model that does not beat it has learnt nothing from the image.
-A previous model goes in as another `--ablation previous=models/OLD`.
+A previous model goes in as another `--ablation previous=models/OLD`. `--mirror-average`
+adds a row for the model's answers averaged with its answers to the mirrored inputs,
+mirrored back, as the service answers by default (service/inference/mirror_average.py).
 
 Besides the overall table: the same columns per hairstyle class (SPEC §8), and per test
 hairstyle the mean point distance of every method (all points of all its views), from
@@ -43,13 +45,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hairnet import orientation
 from hairnet.model_folder import ENCODER
+from hairnet.strands import mirror_maps
 
 from .data import ShardDataset, shard_paths, split_of
 from .losses import HairLoss, collision_loss
 from .synth.styles import CLASSES
 
 BLOCK = 8  # descriptor pooling: 256 / 8 = 32×32 cells
+MIRRORED = "{}, mirror-averaged"  # the row of `--mirror-average`
 
 
 # ------------------------------------------------------------------------------ predictors
@@ -77,6 +82,13 @@ class Predictor:
         with torch.no_grad():
             p, c = self.torch(torch.from_numpy(images))
         return p.numpy(), c.numpy()
+
+    def mirror_averaged(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mean of the answers to the images and to their mirror images, mirrored back
+        (on the decoder's 32×32 grid the service's answer is exactly this)."""
+        p, c = self(images)
+        mp, mc = mirror_maps(*self(np.stack([orientation.mirror(x) for x in images])))
+        return 0.5 * (p + mp), 0.5 * (c + mc)
 
 
 def descriptor(images: np.ndarray) -> np.ndarray:
@@ -238,15 +250,20 @@ def evaluate(
     max_samples: int | None = None,
     batch: int = 8,
     threads: int = 2,
+    mirror_average: bool = False,
 ) -> dict:
     """Table 2 rows for every model, the baselines (if train_dir) and ground truth; the
-    same per class; per test hairstyle, every method's mean point distance."""
+    same per class; per test hairstyle, every method's mean point distance. With
+    `mirror_average`, a row MIRRORED for the first model mirror-averaged."""
     t0 = time.time()
     test = ShardDataset(data_dir, split)
     n = min(len(test), max_samples or len(test))
     loss = HairLoss()
     predictors = {name: Predictor(path, threads) for name, path in models.items()}
     methods = list(predictors)
+    first = methods[0]
+    if mirror_average:
+        methods.insert(1, MIRRORED.format(first))
     nn_model = average = None
     if train_dir:
         nn_model = NearestNeighbour(train_dir)
@@ -267,6 +284,9 @@ def evaluate(
         for name, predict in predictors.items():
             p, c = predict(images)
             answers[name] = (split_positions(p), torch.from_numpy(c))
+        if mirror_average:
+            p, c = predictors[first].mirror_averaged(images)
+            answers[MIRRORED.format(first)] = (split_positions(p), torch.from_numpy(c))
         if nn_model is not None:
             o, c = nn_model.strands(nn_model.nearest(b["image"].numpy()))
             answers["nearest neighbour"] = (torch.from_numpy(o), torch.from_numpy(c))
@@ -367,6 +387,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--no-nn", action="store_true", help="skip the nearest-neighbour baseline")
     p.add_argument("--out", default=None, help="output folder (default runs/eval/<model>)")
+    p.add_argument(
+        "--mirror-average",
+        action="store_true",
+        help="also the model's answers mirror-averaged, as the service answers",
+    )
     p.add_argument("--fit", action="store_true",
                    help="also the reprojection metrics and Table 2 with and without the "
                    "service's fitting stage (training.fit_eval; model folders only)")  # fmt: skip
@@ -384,7 +409,9 @@ def main(argv: list[str] | None = None) -> None:
         print(
             "no --train-data and none recorded for the model: NN baseline skipped", file=sys.stderr
         )
-    result = evaluate(models, a.data, train_dir, a.split, a.max_samples, a.batch, a.threads)
+    result = evaluate(
+        models, a.data, train_dir, a.split, a.max_samples, a.batch, a.threads, a.mirror_average
+    )
     name = model.name if model.is_dir() else model.parent.name
     out = Path(a.out or f"runs/eval/{name}")
     out.mkdir(parents=True, exist_ok=True)
@@ -396,7 +423,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.fit:
         from .fit_eval import fit_markdown, fit_metrics
 
-        fitted = fit_metrics(str(model), a.data, a.max_samples)
+        fitted = fit_metrics(str(model), a.data, a.max_samples, mirror_average=a.mirror_average)
         (out / "fit.json").write_text(json.dumps(fitted, indent=2) + "\n")
         (out / "fit.md").write_text(fit_markdown(fitted))
         print(fit_markdown(fitted))

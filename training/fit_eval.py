@@ -21,6 +21,9 @@ service's own grid for N (`reconstruct.density`: features upsampled, fitted with
 as a client asking for that density would get it; Table 2 stays at 32×32, where the
 ground truth is, and so does the floor.
 
+With `mirror_average` the network's answers are averaged with its answers to the mirror
+images, mirrored back, as the service answers by default (`service.inference.mirror_average`).
+
 `fit_metrics(model_dir, data_dir)` returns the means (and per-sample lists);
 `fit_markdown(result)` writes them as a table.
 """
@@ -46,6 +49,7 @@ def fit_metrics(
     fit_params=None,
     strands: int | None = None,
     estimated_view: bool = False,
+    mirror_average: bool = False,
 ) -> dict:
     """Reprojection and Table 2 errors on the test shards at `data_dir`, fit off and on
     (with `fit_params`, a `FitParams`, or the service's defaults); the reprojection at
@@ -57,6 +61,7 @@ def fit_metrics(
     returns : {"samples": N, "off": {metric: mean}, "on": {metric: mean},
         "per_sample": {"off": {metric: [...]}, "on": {...}}, "fit_ms": mean fitting time}
     """
+    from service.inference import mirror_average as mirroring
     from service.inference.model import HairNetModel
     from service.reconstruct import fit, refine, reprojection
     from service.reconstruct.density import GridCache, upsample
@@ -115,6 +120,21 @@ def fit_metrics(
             dense = model.strand_decode(
                 np.ascontiguousarray(upsample(features, grid.height, grid.width), np.float32)
             )
+        if mirror_average:  # as the service's model worker does (strand_jobs)
+            mirror_codes = model.encode(np.stack([orientation.mirror(x) for x in net_in]))
+            mirror_features = model.decode(mirror_codes)
+            answers = [(positions, curvatures, (side, side))]
+            if grid is not None:
+                answers.append((*dense, (grid.height, grid.width)))
+            for pos_maps, curv_maps, shape in answers:
+                maps = [
+                    (
+                        pos_maps[g].reshape(pos_maps.shape[1], -1),
+                        curv_maps[g].reshape(curv_maps.shape[1], -1),
+                    )
+                    for g in range(len(chunk))
+                ]
+                mirroring.average(model, mirror_features, features, maps, shape)  # fmt: skip
         for g, (h, v) in enumerate(chunk):
             pos = positions[g].reshape(positions.shape[1], -1)
             curv = curvatures[g].reshape(curvatures.shape[1], -1)
@@ -215,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
         "view field (the model's view head, else the label search), scored in the true view",
     )
     p.add_argument(
+        "--mirror-average",
+        action="store_true",
+        help="average the network's answers with its mirror images', as the service does",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -231,7 +256,8 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--set {item}: FitParams has no field {name!r} ({', '.join(fields)})")
         kind = type(getattr(FitParams(), name))
         changes[name] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
-    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes), a.strands, a.estimated_view)
+    r = fit_metrics(a.model, a.data, a.samples, FitParams(**changes), a.strands, a.estimated_view,
+                    a.mirror_average)  # fmt: skip
     if changes:
         print("FitParams changed: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
     print(fit_markdown(r))

@@ -121,6 +121,7 @@ def card(
         *view_head_section(info),
         "## Evaluation (the paper's Table 2, absolute metres)",
         "",
+        *([MIRRORED_NOTE, ""] if any(k.endswith(", mirror-averaged") for k in rows) else []),
         table or "(not evaluated)",
         ratio,
         "",
@@ -135,6 +136,13 @@ def card(
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+MIRRORED_NOTE = (
+    "`HairNet` is the network's own answer; `HairNet, mirror-averaged` is what the service "
+    "answers by default (`mirror=true`): the mean of that answer and the answer to the "
+    "mirror image, mirrored back (docs/SERVICE.md, Mirror averaging)."
+)
 
 
 def view_head_section(info: dict) -> list[str]:

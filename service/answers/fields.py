@@ -10,8 +10,9 @@ from hairnet.camera import View
 from hairnet.model_folder import POINTS
 
 # A /reconstruct answer's timed stages, in the order a request takes them: `view` only for
-# an orientation upload without `view`, `fit` only with fitting, and `total` after them
-# (a photo adds its preprocessing's own stages as `preprocess.NAME`).
+# an orientation upload without `view`, `mirror` only with mirror averaging (its encoder and
+# decoder passes are in theirs), `fit` only with fitting, and `total` after them (a photo
+# adds its preprocessing's own stages as `preprocess.NAME`).
 STAGES = (
     "preprocess",
     "view",
@@ -20,6 +21,7 @@ STAGES = (
     "decoder",
     "upsample",
     "strand_decoder",
+    "mirror",
     "fit",
     "reconstruct",
     "export",

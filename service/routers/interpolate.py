@@ -79,18 +79,33 @@ async def interpolate(
         )
     timings: dict[str, float] = {}
     prepared: list = []
+    dim = runtime.model.info.latent_dim
     if req.latents is not None:
-        codes = check_latents(req.latents, runtime.model.info.latent_dim)
+        codes, mirror_codes = check_latents(req.latents, dim), None
+        if req.mirror_latents is not None:
+            if len(req.mirror_latents) != k:
+                raise invalid(
+                    f"mirror_latents needs one code per latent: got {len(req.mirror_latents)} "
+                    f"for {k}"
+                )
+            mirror_codes = check_latents(req.mirror_latents, dim, "mirror_latents")
     else:
-        codes, prepared = await _encode_images(
+        if req.mirror_latents is not None:
+            raise invalid("mirror_latents go with latents; images are mirrored by the service")
+        codes, mirror_codes, prepared = await _encode_images(
             runtime, settings, images, kind, ticket, timings, req.fit
         )
-    blends = (weights @ codes.astype(np.float64)).astype(np.float32)  # (m, D)
+    blends = _blend(weights, codes)  # (m, D)
+    mirror_blends = [None] * len(blends) if mirror_codes is None else _blend(weights, mirror_codes)
     grid = await in_thread(
         ticket, runtime.grids, req.strands, pool=runtime.stages, stage="reconstruct"
     )
     t0 = time.perf_counter()
-    outs = await run_jobs(runtime, [StrandJob(latent=z, grid=grid) for z in blends], ticket)
+    jobs = [
+        StrandJob(latent=z, grid=grid, mirror_average=zm is not None, mirror_latent=zm)
+        for z, zm in zip(blends, mirror_blends, strict=True)
+    ]
+    outs = await run_jobs(runtime, jobs, ticket)
     timings["model"] = time.perf_counter() - t0
     answers = [
         await in_thread(
@@ -138,12 +153,18 @@ async def interpolate(
             {
                 "weights": [round(float(x), 6) for x in w],
                 "latent": latent_list(o.latent),
+                "mirror_latent": None if o.mirror_latent is None else latent_list(o.mirror_latent),
                 "strands": s,
             }
             for w, o, s in zip(weights, outs, payloads, strict=True)
         ],
     }
     return await answer_json(runtime, ticket, content, headers)
+
+
+def _blend(weights: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """(m, k) weights, (k, D) codes → (m, D) float32 blends (summed in float64)."""
+    return (weights @ codes.astype(np.float64)).astype(np.float32)
 
 
 async def _encode_images(
@@ -154,9 +175,11 @@ async def _encode_images(
     ticket: Ticket,
     timings: dict,
     fit: bool = False,
-) -> tuple[np.ndarray, list]:
-    """Uploaded images → their latent codes (k, D) float32, one batch through the
-    encoder, and their `flow.prepare.Prepared` (with views when `fit`)."""
+) -> tuple[np.ndarray, np.ndarray | None, list]:
+    """Uploaded images → their latent codes (k, D) float32, their mirror images' codes
+    (k, D) when the service mirror-averages (`HAIRNET_MIRROR_AVERAGE`), else None, from
+    one batch through the encoder, and their `flow.prepare.Prepared` (with views when
+    `fit`)."""
     prepared = []
     t0 = time.perf_counter()
     for i, upload in enumerate(images):
@@ -184,9 +207,14 @@ async def _encode_images(
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
     # orientation inputs' views, read from their codes by the view head
-    jobs = [StrandJob(image=p.image, read_view=fit and p.view is None) for p in prepared]
+    mirror = settings.mirror_average
+    jobs = [
+        StrandJob(image=p.image, read_view=fit and p.view is None, mirror_average=mirror)
+        for p in prepared
+    ]
     outs = await run_jobs(runtime, jobs, ticket)
     for p, o in zip(prepared, outs, strict=True):
         if o.view is not None:
             p.view, p.view_source = o.view, "network"
-    return np.stack([o.latent for o in outs]), prepared
+    mirror_codes = np.stack([o.mirror_latent for o in outs]) if mirror else None
+    return np.stack([o.latent for o in outs]), mirror_codes, prepared

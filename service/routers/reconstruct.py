@@ -78,6 +78,15 @@ async def reconstruct(
             "from its label, which on validation renders made answers worse."
         ),
     ] = None,
+    mirror: Annotated[
+        bool | None,
+        Form(
+            description="Average the strands with those the network gives the mirror image, "
+            "mirrored back (docs/SERVICE.md, Mirror averaging): a lower error for one more "
+            "encoder, decoder and 32×32 strand-decoder pass. Default: the service's "
+            "`HAIRNET_MIRROR_AVERAGE` (on)."
+        ),
+    ] = None,
     view: Annotated[
         str | None,
         Form(
@@ -111,7 +120,12 @@ async def reconstruct(
 
     async def model() -> tuple[StrandOutput, float]:
         t_queue = time.perf_counter()
-        job = StrandJob(image=prepared.image, grid=grid, read_view=read_view)
+        job = StrandJob(
+            image=prepared.image,
+            grid=grid,
+            read_view=read_view,
+            mirror_average=settings.mirror_average if mirror is None else mirror,
+        )
         (out,) = await run_jobs(runtime, [job], ticket)
         return out, time.perf_counter() - t_queue
 
@@ -151,6 +165,8 @@ async def reconstruct(
     }
     if prepared.view is not None:
         headers["X-View"] = view_header(prepared.view)
+    if out.mirror_latent is not None:
+        headers["X-Mirror-Latent"] = latent_header(out.mirror_latent)
     if format != "json":
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
@@ -158,6 +174,7 @@ async def reconstruct(
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),
         "latent": latent_list(out.latent),
+        "mirror_latent": None if out.mirror_latent is None else latent_list(out.mirror_latent),
         "strands": answer.payload,
         "fit": fit,
         "view": view_json(prepared.view, prepared.view_source),

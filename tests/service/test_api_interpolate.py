@@ -25,12 +25,15 @@ def styles(client, orientation_png, orientation_png_b) -> list[dict]:
 
 
 def test_weight_one_gives_back_each_end(client, styles):
+    """Given both codes of every answer (mirror-averaged, the default), a frame at one
+    answer's codes is that answer."""
     for k in (0, 1):
         w = [1.0, 0.0] if k == 0 else [0.0, 1.0]
         r = client.post(
             "/interpolate",
             json={
                 "latents": [styles[0]["latent"], styles[1]["latent"]],
+                "mirror_latents": [styles[0]["mirror_latent"], styles[1]["mirror_latent"]],
                 "weights": w,
                 "strands": 200,
             },
@@ -39,7 +42,27 @@ def test_weight_one_gives_back_each_end(client, styles):
         frame = validated(r, InterpolateResponse)["frames"][0]
         assert frame["weights"] == w
         assert frame["latent"] == styles[k]["latent"]
+        assert frame["mirror_latent"] == styles[k]["mirror_latent"]
         np.testing.assert_allclose(frame["strands"], styles[k]["strands"], atol=2e-4)
+
+
+def test_latents_alone_decode_as_they_are(client, styles, orientation_png):
+    """Without mirror codes a frame is the network's plain answer: /reconstruct's with
+    mirror=false, not its default averaged one."""
+    plain = validated(
+        client.post("/reconstruct", **upload(orientation_png, strands=200, fit=False,
+                                             mirror=False)),
+        ReconstructResponse,
+    )  # fmt: skip
+    assert plain["mirror_latent"] is None and plain["latent"] == styles[0]["latent"]
+    r = client.post(
+        "/interpolate",
+        json={"latents": [s["latent"] for s in styles], "weights": [1, 0], "strands": 200},
+    )
+    frame = validated(r, InterpolateResponse)["frames"][0]
+    assert frame["mirror_latent"] is None
+    np.testing.assert_allclose(frame["strands"], plain["strands"], atol=2e-4)
+    assert not np.allclose(frame["strands"], styles[0]["strands"], atol=2e-4)
 
 
 def test_half_blend_lies_between(client, styles):
@@ -93,10 +116,12 @@ def test_default_is_equal_weights(client, styles):
 
 def test_binary_single_frame_and_zip_sequence(client, styles):
     latents = [s["latent"] for s in styles]
+    mirror_latents = [s["mirror_latent"] for s in styles]
     one = client.post(
         "/interpolate",
-        json={"latents": latents, "weights": [1, 0], "strands": 200, "format": "npz"},
-    )
+        json={"latents": latents, "mirror_latents": mirror_latents, "weights": [1, 0],
+              "strands": 200, "format": "npz"},
+    )  # fmt: skip
     assert one.headers["content-type"] == "application/x-npz"
     np.testing.assert_allclose(
         arrays.loads_npz(one.content)["strands"], styles[0]["strands"], atol=2e-4
@@ -191,6 +216,12 @@ Z = [0.0] * 512
         ({"latents": [Z, Z], "format": "obj"}, "format: Input should be 'json'"),
         ({"latents": [Z, Z], "colour": "red"}, "colour: Extra inputs are not permitted"),
         ({"latents": [Z, "abc"]}, "latents.1: Input should be a valid array"),
+        ({"latents": [Z, Z], "mirror_latents": [Z]}, "mirror_latents needs one code per latent"),
+        (
+            {"latents": [Z, Z], "mirror_latents": [Z, [2.0] + Z[1:]]},
+            "mirror_latents[1][0] = 2 lies outside [-1, 1]",
+        ),
+        ({"mirror_latents": [Z, Z]}, "interpolation needs 2 to 16 hairstyles, got 0"),
     ],
 )
 def test_bad_json_bodies(client, body, fragment):
@@ -230,6 +261,12 @@ def test_latents_and_images_together(client, orientation_png):
         data={"latents": json.dumps([Z, Z]), "input": "orientation"},
     )
     assert_error(r, 422, "invalid_parameter", "give latents or images, not both")
+    r = client.post(
+        "/interpolate",
+        files=[("images", (f"{i}.png", orientation_png, "image/png")) for i in range(2)],
+        data={"mirror_latents": json.dumps([Z, Z]), "input": "orientation"},
+    )
+    assert_error(r, 422, "invalid_parameter", "mirror_latents go with latents")
 
 
 def test_multipart_bad_fields(client, orientation_png):

@@ -37,7 +37,8 @@ def test_json_answer_fields(answer):
     assert all(-1.0 <= v <= 1.0 for v in answer["latent"])
     strands = np.asarray(answer["strands"])
     assert strands.shape == (1000, 100, 3)
-    optional = {"view", "fit"}  # an upload without `view`, or fitting, adds them
+    optional = {"view", "mirror", "fit"}  # an upload without `view`, mirror averaging or
+    # fitting adds them
     for stage in [*STAGES, "total"]:
         assert stage in optional or answer["timings"][stage] >= 0, stage
     ordered = [s for s in answer["timings"] if s in STAGES]

@@ -83,7 +83,13 @@ def test_interpolation_end_points(shipped, png):
         )
         for p in (png, png_bytes(orientation_image(5)))
     )
-    body = {"latents": [a["latent"], b["latent"]], "steps": 3, "strands": 200, "refine": False}
+    body = {
+        "latents": [a["latent"], b["latent"]],
+        "mirror_latents": [a["mirror_latent"], b["mirror_latent"]],  # answers are averaged
+        "steps": 3,
+        "strands": 200,
+        "refine": False,
+    }
     frames = validated(shipped.post("/interpolate", json=body), InterpolateResponse)["frames"]
     np.testing.assert_allclose(frames[0]["strands"], a["strands"], atol=1e-3)
     np.testing.assert_allclose(frames[-1]["strands"], b["strands"], atol=1e-3)

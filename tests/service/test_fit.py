@@ -272,9 +272,8 @@ def test_fit_false_is_the_unfitted_answer(client, orientation_png):
     assert "fit" not in body["timings"]
     runtime = client.app.state.runtime
     grid = runtime.grids(500)
-    out = run_batch(
-        runtime.model, [StrandJob(image=orientation_upload(orientation_png), grid=grid)]
-    )
+    job = StrandJob(image=orientation_upload(orientation_png), grid=grid, mirror_average=True)
+    out = run_batch(runtime.model, [job])  # mirror-averaged, as the service answers
     expected = strands_json(finish(runtime, out[0], grid, True))
     assert np.array_equal(np.asarray(body["strands"], np.float32), expected)
 

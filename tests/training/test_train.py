@@ -274,6 +274,29 @@ def test_evaluate_table(run, exported, shards, test_shards, tmp_path):
     assert "beats the average hairstyle" in markdown(result)
 
 
+def test_evaluate_mirror_averaged_row(exported, test_shards):
+    """`--mirror-average`: a row for the model's answers mirror-averaged. A mirror-symmetric
+    input then gets a mirror-symmetric answer, which the plain network's is not."""
+    from hairnet import orientation
+    from hairnet.strands import mirror_maps
+    from training.data import ShardDataset
+    from training.evaluate import Predictor, evaluate
+
+    folder, _ = exported
+    rows = evaluate({"HairNet": str(folder)}, str(test_shards), mirror_average=True)["rows"]
+    assert list(rows) == ["HairNet", "HairNet, mirror-averaged", "ground truth"]
+    assert rows["HairNet, mirror-averaged"]["samples"] == rows["HairNet"]["samples"]
+    image = ShardDataset(str(test_shards), "all")[0]["image"].numpy().astype(np.float32) / 255
+    sym = image.copy()
+    sym[:, :, 128:] = orientation.mirror(image)[:, :, 128:]  # the right half: the left's mirror
+    np.testing.assert_allclose(orientation.mirror(sym), sym, atol=1e-6)
+    predict = Predictor(folder)
+    plain = predict(sym[None])
+    averaged = predict.mirror_averaged(sym[None])
+    np.testing.assert_allclose(mirror_maps(*averaged)[0], averaged[0], atol=1e-5)
+    assert not np.allclose(mirror_maps(*plain)[0], plain[0], atol=1e-4)
+
+
 def test_fit_metrics_both_ways(exported, test_shards):
     """training.fit_eval: the service's answer with and without fitting, on test shards."""
     from training.fit_eval import fit_markdown, fit_metrics
@@ -347,3 +370,17 @@ def test_ema_is_validated_kept_and_resumed(shards, tmp_path):
     resumed = torch.load(tmp_path / "b" / "ckpt-latest.pt", weights_only=False)["ema"]
     for k, v in avg.items():
         torch.testing.assert_close(resumed[k], v, rtol=0, atol=1e-6, msg=k)
+
+
+def test_fit_metrics_mirror_averaged(exported, test_shards):
+    """fit_eval with `mirror_average`: the answers the service gives by default, not the
+    plain network's, with and without fitting, at 32×32 and at a client's density."""
+    from training.fit_eval import fit_metrics
+
+    folder, _ = exported
+    plain = fit_metrics(str(folder), str(test_shards), max_samples=2, strands=3000)
+    mirrored = fit_metrics(str(folder), str(test_shards), max_samples=2, strands=3000,
+                           mirror_average=True)  # fmt: skip
+    for mode in ("off", "on"):
+        for metric in ("visible_m", "iou"):
+            assert mirrored["per_sample"][mode][metric] != plain["per_sample"][mode][metric]

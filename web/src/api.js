@@ -189,7 +189,7 @@ export class Api {
     return this.request('POST', '/reconstruct', { body: form, responseType, ...opts });
   }
 
-  // POST /interpolate (JSON body): { latents, weights | corners | steps, strands, format, refine }.
+  // POST /interpolate (JSON body): { latents, mirror_latents?, weights | corners | steps, strands, format, refine }.
   interpolate(body, opts = {}) {
     const responseType = body.format === 'json' || !body.format ? 'json' : 'arraybuffer';
     return this.request('POST', '/interpolate', { body, responseType, ...opts });

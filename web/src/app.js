@@ -52,7 +52,7 @@ const state = {
   modelInfo: null,
   busy: false,
   current: null, // what the 3D view shows: { kind, request, glb, label }
-  tray: [], // { id, label, thumb (object URL of the portrait), latent }
+  tray: [], // { id, label, thumb (object URL of the portrait), latent, mirrorLatent }
   selected: [], // tray ids, in slot order
   nextId: 1,
   blend: { inFlight: false, dirty: false, controller: null },
@@ -383,10 +383,11 @@ async function reconstruct(attempt = 0) {
     const label = request.image.name.replace(/\.[a-z0-9]+$/i, '') || 'portrait';
     showTimings(server, progress.clientTimings(), label);
     const latent = parseLatentHeader(res.headers('X-Latent'));
+    const mirrorLatent = parseLatentHeader(res.headers('X-Mirror-Latent')); // mirror-averaged answers
     state.current = { kind: 'reconstruct', request, glb: res.data, label };
     showStats(info, label);
     enableDownloads(true);
-    if (latent) addToTray(label, latent, request.image);
+    if (latent) addToTray(label, latent, mirrorLatent, request.image);
     setBodyState('ready');
   } catch (e) {
     progress.done(false);
@@ -665,9 +666,9 @@ async function download(format) {
 }
 
 // ─────────────────────────────────────────────────────────────── blend
-function addToTray(label, latent, image) {
+function addToTray(label, latent, mirrorLatent, image) {
   const thumb = URL.createObjectURL(image);
-  const item = { id: state.nextId++, label, latent, thumb };
+  const item = { id: state.nextId++, label, latent, mirrorLatent, thumb };
   state.tray.push(item);
   while (state.tray.length > MAX_TRAY) {
     const old = state.tray.shift();
@@ -748,6 +749,8 @@ function updateBlendControls() {
 function blendRequest() {
   const items = selectedItems();
   const base = { latents: items.map((i) => i.latent), strands: strandsChoice(), refine: $('#refine').checked };
+  // both codes of every hairstyle: the frames are then averaged as the answers were
+  if (items.every((i) => i.mirrorLatent)) base.mirror_latents = items.map((i) => i.mirrorLatent);
   if (items.length === 2) {
     const t = Number($('#blend-t').value);
     return { ...base, weights: [1 - t, t], _label: `${Math.round(100 * (1 - t))}% ${items[0].label} + ${Math.round(100 * t)}% ${items[1].label}` };
