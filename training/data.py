@@ -21,6 +21,7 @@ not depend on shard order and no hairstyle is in both splits under any view.
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -227,7 +228,12 @@ class EpochSampler(Sampler[tuple[int, bool]]):
 def make_loader(
     dataset: Dataset, batch_size: int, sampler: Sampler, num_workers: int = 0
 ) -> DataLoader:
-    """A DataLoader over an in-RAM dataset; workers fork and share its arrays copy-on-write."""
+    """A DataLoader over an in-RAM dataset; workers fork and share its arrays copy-on-write.
+
+    The workers ignore SIGTERM: the trainer ends a run cleanly on it (a checkpoint, the
+    last validation), and a `pkill -TERM -f training.train` that also reaches a worker
+    used to kill the run instead, through torch's handler for a worker that dies.
+    """
     return DataLoader(
         dataset,
         batch_size=batch_size,
@@ -236,4 +242,9 @@ def make_loader(
         num_workers=num_workers,
         persistent_workers=num_workers > 0,
         prefetch_factor=4 if num_workers > 0 else None,
+        worker_init_fn=_ignore_sigterm if num_workers > 0 else None,
     )
+
+
+def _ignore_sigterm(_worker_id: int) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)

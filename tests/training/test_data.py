@@ -65,3 +65,24 @@ def test_sampler_shards_ranks():
     keys = [list(EpochSampler(10, seed=3, rank=r, world=2)) for r in range(2)]
     assert len(keys[0]) == len(keys[1]) == 5
     assert not {k for k, _ in keys[0]} & {k for k, _ in keys[1]}
+
+
+class _SigtermOfWorker(torch.utils.data.Dataset):
+    """Each item: whether the process that loads it ignores SIGTERM."""
+
+    def __len__(self) -> int:
+        return 2
+
+    def __getitem__(self, i: int) -> int:
+        import signal
+
+        return int(signal.getsignal(signal.SIGTERM) == signal.SIG_IGN)
+
+
+def test_loader_workers_leave_sigterm_to_the_trainer():
+    """A SIGTERM that reaches a loader worker too (pkill -f) must not kill the run: the
+    trainer stops on it cleanly, the workers ignore it."""
+    from training.data import make_loader
+
+    loader = make_loader(_SigtermOfWorker(), 1, range(2), num_workers=1)
+    assert [int(b) for b in loader] == [1, 1]
