@@ -31,3 +31,5 @@ def test_the_card_names_the_version_and_the_measured_errors():
     if "view_head" in info:  # written by training.view_head, which the card must show
         assert "## The view head" in card
         assert f"{info['view_head']['samples']} views" in card
+    # the service answers mirror-averaged by default: the card measures that answer too
+    assert "| HairNet, mirror-averaged |" in card
