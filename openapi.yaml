@@ -676,8 +676,8 @@ components:
             type: array
           - type: 'null'
           title: Mirror Latent
-          description: 'The mirror image''s code, when the strands were mirror-averaged (also the `X-Mirror-Latent`
-            header): with `latent`, for /interpolate''s `mirror_latents`.'
+          description: 'The mirror image''s code, when the strands were mirror-averaged (in a binary answer
+            the `X-Mirror-Latent` header): with `latent`, for /interpolate''s `mirror_latents`.'
         strands:
           items:
             items:

@@ -118,8 +118,9 @@ class ReconstructResponse(BaseModel):
     latent: list[float] = Field(description="The hairstyle's code z, for /interpolate.")
     mirror_latent: list[float] | None = Field(
         None,
-        description="The mirror image's code, when the strands were mirror-averaged (also "
-        "the `X-Mirror-Latent` header): with `latent`, for /interpolate's `mirror_latents`.",
+        description="The mirror image's code, when the strands were mirror-averaged (in a "
+        "binary answer the `X-Mirror-Latent` header): with `latent`, for /interpolate's "
+        "`mirror_latents`.",
     )
     strands: list[list[Point]] = Field(
         description="Strands, root first, [x, y, z] in metres, SPEC frame (y up, face +z)."

@@ -134,7 +134,7 @@ def fit_metrics(
                     )
                     for g in range(len(chunk))
                 ]
-                mirroring.average(model, mirror_features, features, maps, shape)  # fmt: skip
+                mirroring.average(model, mirror_features, features, maps, shape)
         for g, (h, v) in enumerate(chunk):
             pos = positions[g].reshape(positions.shape[1], -1)
             curv = curvatures[g].reshape(curvatures.shape[1], -1)

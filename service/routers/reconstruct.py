@@ -165,11 +165,11 @@ async def reconstruct(
     }
     if prepared.view is not None:
         headers["X-View"] = view_header(prepared.view)
-    if out.mirror_latent is not None:
-        headers["X-Mirror-Latent"] = latent_header(out.mirror_latent)
-    if format != "json":
+    if format != "json":  # the codes as headers; a JSON answer has them as fields
         f = runtime.formats[format]
         headers["X-Latent"] = latent_header(out.latent)
+        if out.mirror_latent is not None:
+            headers["X-Mirror-Latent"] = latent_header(out.mirror_latent)
         return await answer_file(runtime, ticket, answer.payload, f.media_type, f.filename, headers)
     content = {
         **summary(runtime.version, grid.count, grid.height, grid.width, ms),

@@ -169,7 +169,9 @@ def test_the_answer_carries_the_mirror_code(client, orientation_png):
 
     files = {"image": ("o.png", orientation_png, "image/png")}
     fields = {"input": "orientation", "strands": "64", "fit": "false"}
-    on = client.post("/reconstruct", files=files, data=fields).json()
+    r = client.post("/reconstruct", files=files, data=fields)
+    assert "x-mirror-latent" not in r.headers  # JSON carries it as a field, as `latent`
+    on = r.json()
     off = client.post("/reconstruct", files=files, data={**fields, "mirror": "false"}).json()
     assert off["mirror_latent"] is None and off["latent"] == on["latent"]
     assert len(on["mirror_latent"]) == len(on["latent"]) and on["mirror_latent"] != on["latent"]
