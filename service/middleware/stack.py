@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import lru_cache
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -44,6 +45,11 @@ def overloaded(e: Overloaded) -> Refusal:
     return Refusal(503, "overloaded", e.message, {"Retry-After": str(e.retry_after)}, True)
 
 
+@lru_cache(maxsize=64)  # a burst's refusals share a few messages; the JSON costs µs a head
+def _overloaded_bytes(message: str, retry_after: int, version: str | None) -> bytes:
+    return refusal_bytes(overloaded(Overloaded(message, retry_after)), version)
+
+
 def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
     """For service/edge.py: admission as soon as a head is parsed, before uvicorn starts
     the app. Returns the 503 to write when the budget is full (None: let the app run; an
@@ -53,6 +59,21 @@ def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
     admitted in arrival order (docs/BENCHMARKS.md, the bursts). Only a head the other
     checks pass is admitted here; the others are answered by the middleware as before.
     """
+
+    counters: dict[str, tuple] = {}  # path → (metrics, its refusal's three children)
+
+    def count_refusal(metrics, path: str) -> None:
+        kept = counters.get(path)
+        if kept is None or kept[0] is not metrics:  # labels() looks up and locks each time
+            kept = counters[path] = (
+                metrics,
+                metrics.errors.labels("overloaded"),
+                metrics.requests.labels(path, "503"),
+                metrics.latency.labels(path, "503"),
+            )
+        kept[1].inc()
+        kept[2].inc()
+        kept[3].observe(0.0)
 
     def admit(scope: Scope) -> bytes | None:
         state = fastapi_app.state
@@ -66,10 +87,8 @@ def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
         try:
             scope["state"]["ticket"] = admission.admit()
         except Overloaded as e:
-            state.metrics.errors.labels("overloaded").inc()
-            state.metrics.requests.labels(scope["path"], "503").inc()
-            state.metrics.latency.labels(scope["path"], "503").observe(0.0)
-            return refusal_bytes(overloaded(e), runtime.version)
+            count_refusal(state.metrics, scope["path"])
+            return _overloaded_bytes(e.message, e.retry_after, runtime.version)
         return None
 
     return admit
