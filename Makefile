@@ -134,6 +134,8 @@ evaluate: setup-dev
 	if [ -d data/test-v5 ]; then $(EVALUATE) --data data/test-v5 --out runs/eval/v5; fi
 
 card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md adds Notes
+	$(PY) -m training.answer_montage models/hairnet-v1 $(ANSWERS_DATA) \
+	    --out models/hairnet-v1/answers.png
 	$(PY) -m training.model_card --model models/hairnet-v1 --eval runs/eval/hairnet-v1 \
 	    --train-data $(TRAIN_DATA) --test-data data/test-v2 $(if $(NOTES),--notes $(NOTES)) \
 	    --extra-eval "$(PHOTO_HEADING)=runs/eval/photo" \
@@ -141,6 +143,8 @@ card: setup-dev  # the model card from `make evaluate`'s folders; NOTES=file.md 
 	    $(if $(wildcard runs/eval/v3),--extra-eval "$(V3_HEADING)=runs/eval/v3") \
 	    $(if $(wildcard runs/eval/v4),--extra-eval "$(V4_HEADING)=runs/eval/v4") \
 	    $(if $(wildcard runs/eval/v5),--extra-eval "$(V5_HEADING)=runs/eval/v5")
+# the card's picture of answers beside the truth: the split that decides shipping
+ANSWERS_DATA ?= data/test-v5
 PHOTO_HEADING := Test inputs made the photo way (data/test-v2-photo: the same hairstyles and \
     views, directions from the service's estimator on shaded renders)
 V1_HEADING := Generator v1's test split (data/test-v1, for continuity)

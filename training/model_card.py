@@ -126,6 +126,8 @@ def card(
         ratio,
         "",
     ]
+    if (model / ANSWERS).exists():  # written by training.answer_montage (`make card`)
+        lines += [ANSWERS_NOTE, "", f"![answers beside the truth]({ANSWERS})", ""]
     if (eval_dir / "fit.md").exists():
         lines += ["### With the fitting stage", "", (eval_dir / "fit.md").read_text(), ""]
     for heading, folder in (extra or {}).items():
@@ -137,6 +139,13 @@ def card(
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
 
+
+ANSWERS = "answers.png"
+ANSWERS_NOTE = (
+    "What the answers look like (`python -m training.answer_montage`): per class of the "
+    "test split, its median hairstyle by error, the input, the true strands and the "
+    "service's default answer, each from the front, side and back."
+)
 
 MIRRORED_NOTE = (
     "`HairNet` is the network's own answer; `HairNet, mirror-averaged` is what the service "

@@ -33,3 +33,9 @@ def test_the_card_names_the_version_and_the_measured_errors():
         assert f"{info['view_head']['samples']} views" in card
     # the service answers mirror-averaged by default: the card measures that answer too
     assert "| HairNet, mirror-averaged |" in card
+
+
+def test_the_card_shows_its_answers_beside_the_truth():
+    """`make card` draws the answers (training.answer_montage) and the card links them."""
+    assert (MODEL / "answers.png").is_file(), "models/hairnet-v1/answers.png is missing"
+    assert "](answers.png)" in (MODEL / "MODEL_CARD.md").read_text()

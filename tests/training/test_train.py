@@ -384,3 +384,29 @@ def test_fit_metrics_mirror_averaged(exported, test_shards):
     for mode in ("off", "on"):
         for metric in ("visible_m", "iou"):
             assert mirrored["per_sample"][mode][metric] != plain["per_sample"][mode][metric]
+
+
+def test_answer_montage_picks_each_class_median():
+    from training.answer_montage import median_hairstyles
+
+    error = np.array([3.0, 0.5, 1.0, 2.0, 9.0, 4.0])
+    classes = np.array([2, 7, 2, 2, 7, 0])
+    # class 2: errors 3, 1, 2 → the median 2 is hairstyle 3; class 7: 0.5, 9 → the upper, 4
+    assert median_hairstyles(error, classes) == {0: 5, 2: 3, 7: 4}
+
+
+def test_answer_montage_draws_a_row_per_class(exported, test_shards, tmp_path):
+    import cv2
+
+    from training.answer_montage import TILE, main, montage
+    from training.data import ShardDataset
+
+    folder, _ = exported
+    classes = np.unique(ShardDataset(test_shards, split="all").classes)
+    img = montage(str(folder), str(test_shards))
+    assert img.shape == (32 + len(classes) * TILE, 7 * TILE, 3)
+    truth, answer = img[32 : 32 + TILE, TILE : 4 * TILE], img[32 : 32 + TILE, 4 * TILE :]
+    assert np.abs(truth.astype(int) - answer.astype(int)).mean() > 1  # not the same strands
+    out = tmp_path / "answers.png"
+    assert main([str(folder), str(test_shards), "--out", str(out)]) == 0
+    assert cv2.imread(str(out)).shape == (16 + len(classes) * TILE // 2, 7 * TILE // 2, 3)
