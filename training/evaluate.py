@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from hairnet import orientation
 from hairnet.model_folder import ENCODER
@@ -274,7 +275,8 @@ def evaluate(
     by_class: dict[int, dict[str, Table2]] = {}
     per_sample = {name: [] for name in methods}  # mean point distance of every sample
     truth = Table2(loss)
-    for lo in range(0, n, batch):
+    batches = range(0, n, batch)
+    for lo in tqdm(batches, desc=f"Table 2 on {data_dir}", unit="batch", mininterval=5):
         samples = [test[i] for i in range(lo, min(n, lo + batch))]
         b = torch.utils.data.default_collate(samples)
         images = b["image"].numpy().astype(np.float32) / np.float32(255.0)

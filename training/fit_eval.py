@@ -105,7 +105,10 @@ def fit_metrics(
             pos, curv, roots, bust, params, phase_seed=cells, cells=cells, shift=shift
         )
 
-    for start in range(0, len(samples), BATCH):
+    from tqdm import tqdm
+
+    batches = range(0, len(samples), BATCH)
+    for start in tqdm(batches, desc=f"fitting on {data_dir}", unit="batch", mininterval=5):
         chunk = samples[start : start + BATCH]
         raw = np.stack([ds.images[h, v] for h, v in chunk])
         # the label snapped to {0, 0.5, 1} as an uploaded orientation PNG's is
