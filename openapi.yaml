@@ -195,6 +195,10 @@ paths:
                 bust:
                   type: boolean
                   default: false
+                mirror:
+                  type: boolean
+                  description: 'Mirror-average the images'' answers as /reconstruct''s `mirror` does.
+                    Default: the service''s `HAIRNET_MIRROR_AVERAGE` (on).'
                 input:
                   type: string
                   enum:
@@ -857,5 +861,13 @@ components:
           description: Add the bust mesh (glb, usd).
           title: Bust
           type: boolean
+        mirror:
+          anyOf:
+          - type: boolean
+          - type: 'null'
+          default: null
+          description: 'With images: mirror-average their answers as /reconstruct''s `mirror` does. Default:
+            the service''s `HAIRNET_MIRROR_AVERAGE` (on). With latents, `mirror_latents` decide it.'
+          title: Mirror
       title: InterpolateRequest
       type: object

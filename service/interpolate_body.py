@@ -27,6 +27,7 @@ _FORM_SCALARS = {
     "refine": TypeAdapter(bool),
     "bust": TypeAdapter(bool),
     "fit": TypeAdapter(bool),
+    "mirror": TypeAdapter(bool),
 }
 
 FORM_SCHEMA = {
@@ -53,6 +54,11 @@ FORM_SCHEMA = {
             "would be searched for from the labels alone.",
         },
         "bust": {"type": "boolean", "default": False},
+        "mirror": {
+            "type": "boolean",
+            "description": "Mirror-average the images' answers as /reconstruct's `mirror` "
+            "does. Default: the service's `HAIRNET_MIRROR_AVERAGE` (on).",
+        },
         "input": {"type": "string", "enum": ["photo", "orientation"], "default": "photo"},
     },
 }

@@ -168,6 +168,12 @@ class InterpolateRequest(BaseModel):
         "1) are fitted to that image in its view; blends and latents are not fitted.",
     )
     bust: bool = Field(False, description="Add the bust mesh (glb, usd).")
+    mirror: bool | None = Field(
+        None,
+        description="With images: mirror-average their answers as /reconstruct's `mirror` "
+        "does. Default: the service's `HAIRNET_MIRROR_AVERAGE` (on). With latents, "
+        "`mirror_latents` decide it.",
+    )
 
 
 class Frame(BaseModel):

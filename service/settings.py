@@ -174,8 +174,9 @@ class Settings(AccessSettings):
         True,
         description="Average an image's strands with those of its mirror image, mirrored back "
         "(`service.inference.mirror_average`): a second encoder, decoder and 32×32 "
-        "strand-decoder pass for a lower error (docs/BENCHMARKS.md). /reconstruct only; "
-        "/interpolate decodes its blended codes as they are.",
+        "strand-decoder pass for a lower error (docs/BENCHMARKS.md). The default of "
+        "/reconstruct's and /interpolate's `mirror` field (with images; latents are averaged "
+        "when their `mirror_latents` come with them).",
     )
 
     # ---------------------------------------------------------------- edge (uvicorn)

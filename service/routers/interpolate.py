@@ -81,6 +81,10 @@ async def interpolate(
     prepared: list = []
     dim = runtime.model.info.latent_dim
     if req.latents is not None:
+        if req.mirror is not None:
+            raise invalid(
+                "mirror goes with images; latents are mirror-averaged when mirror_latents are given"
+            )
         codes, mirror_codes = check_latents(req.latents, dim), None
         if req.mirror_latents is not None:
             if len(req.mirror_latents) != k:
@@ -93,7 +97,14 @@ async def interpolate(
         if req.mirror_latents is not None:
             raise invalid("mirror_latents go with latents; images are mirrored by the service")
         codes, mirror_codes, prepared = await _encode_images(
-            runtime, settings, images, kind, ticket, timings, req.fit
+            runtime,
+            settings,
+            images,
+            kind,
+            ticket,
+            timings,
+            req.fit,
+            settings.mirror_average if req.mirror is None else req.mirror,
         )
     blends = _blend(weights, codes)  # (m, D)
     mirror_blends = [None] * len(blends) if mirror_codes is None else _blend(weights, mirror_codes)
@@ -175,11 +186,11 @@ async def _encode_images(
     ticket: Ticket,
     timings: dict,
     fit: bool = False,
+    mirror: bool = False,
 ) -> tuple[np.ndarray, np.ndarray | None, list]:
     """Uploaded images → their latent codes (k, D) float32, their mirror images' codes
-    (k, D) when the service mirror-averages (`HAIRNET_MIRROR_AVERAGE`), else None, from
-    one batch through the encoder, and their `flow.prepare.Prepared` (with views when
-    `fit`)."""
+    (k, D) with `mirror`, else None, from one batch through the encoder, and their
+    `flow.prepare.Prepared` (with views when `fit`)."""
     prepared = []
     t0 = time.perf_counter()
     for i, upload in enumerate(images):
@@ -207,7 +218,6 @@ async def _encode_images(
             raise ServiceError(status, e.code, f"images[{i}]: {e.message}") from None
     timings["preprocess"] = time.perf_counter() - t0
     # orientation inputs' views, read from their codes by the view head
-    mirror = settings.mirror_average
     jobs = [
         StrandJob(image=p.image, read_view=fit and p.view is None, mirror_average=mirror)
         for p in prepared

@@ -167,6 +167,31 @@ def test_images_as_multipart(client, styles, orientation_png, orientation_png_b)
     np.testing.assert_allclose(frame["latent"], styles[1]["latent"], atol=1e-6)
 
 
+def test_images_mirror_field(client, styles, orientation_png, orientation_png_b):
+    """`mirror` with images: on (the default), a frame at one image is its default
+    /reconstruct answer; off, its plain one, with no mirror code."""
+    files = [
+        ("images", ("a.png", orientation_png, "image/png")),
+        ("images", ("b.png", orientation_png_b, "image/png")),
+    ]
+    base = {"input": "orientation", "weights": "[1, 0]", "strands": "200", "fit": "false"}
+    frames = {}
+    for mirror in (None, "true", "false"):
+        data = base if mirror is None else {**base, "mirror": mirror}
+        r = client.post("/interpolate", files=files, data=data)
+        assert r.status_code == 200, r.text
+        frames[mirror] = validated(r, InterpolateResponse)["frames"][0]
+    assert frames[None]["mirror_latent"] == styles[0]["mirror_latent"]
+    np.testing.assert_allclose(frames[None]["strands"], styles[0]["strands"], atol=2e-4)
+    np.testing.assert_allclose(frames["true"]["strands"], styles[0]["strands"], atol=2e-4)
+    assert frames["false"]["mirror_latent"] is None
+    assert not np.allclose(frames["false"]["strands"], styles[0]["strands"], atol=2e-4)
+    r = client.post(
+        "/interpolate", json={"latents": [s["latent"] for s in styles], "mirror": False}
+    )
+    assert_error(r, 422, "invalid_parameter", "mirror goes with images")
+
+
 def test_latents_as_multipart_text(client, styles):
     r = client.post("/interpolate", data={"latents": json.dumps([s["latent"] for s in styles])})
     assert_error(
