@@ -101,7 +101,6 @@ class Admission:
         self.capacity, self.timeout_s = capacity, timeout_s
         self.default_retry_after = retry_after_s
         self.metrics = metrics
-        self._counters: dict[tuple[str, str], object] = {}  # (stage, result) → counter
         self.active = 0
         self._done: deque[float] = deque(maxlen=RATE_WINDOW)  # busy clock at completions
         self._last_done = -math.inf  # time.monotonic() of the last completion
@@ -112,10 +111,7 @@ class Admission:
     # ------------------------------------------------------------------ metrics
     def count(self, stage: str, result: str) -> None:
         if self.metrics is not None:
-            child = self._counters.get((stage, result))
-            if child is None:  # labels() looks up and locks each time: µs a refused head
-                child = self._counters[stage, result] = self.metrics.admission.labels(stage, result)
-            child.inc()
+            self.metrics.child("admission", stage, result).inc()
 
     def _gauges(self) -> None:
         if self.metrics is not None:

@@ -112,6 +112,7 @@ class Metrics:
             ["name", "version", "precision"],
             registry=r,
         )
+        self._children: dict[tuple, object] = {}  # (collector name, *labels) → its child
 
     # ------------------------------------------------------------------ observer
     def queue_depth(self, depth: int) -> None:
@@ -128,6 +129,15 @@ class Metrics:
         self.drops.labels(reason).inc()
 
     # ------------------------------------------------------------------ helpers
+    def child(self, name: str, *labels: str):
+        """`getattr(self, name).labels(*labels)`, kept: labels() looks up and locks on
+        every call, microseconds a head on the path that refuses a burst."""
+        key = (name, *labels)
+        child = self._children.get(key)
+        if child is None:
+            child = self._children[key] = getattr(self, name).labels(*labels)
+        return child
+
     def stages(self, timings: dict[str, float]) -> None:
         """timings : stage → seconds."""
         for stage, seconds in timings.items():

@@ -60,21 +60,6 @@ def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
     checks pass is admitted here; the others are answered by the middleware as before.
     """
 
-    counters: dict[str, tuple] = {}  # path → (metrics, its refusal's three children)
-
-    def count_refusal(metrics, path: str) -> None:
-        kept = counters.get(path)
-        if kept is None or kept[0] is not metrics:  # labels() looks up and locks each time
-            kept = counters[path] = (
-                metrics,
-                metrics.errors.labels("overloaded"),
-                metrics.requests.labels(path, "503"),
-                metrics.latency.labels(path, "503"),
-            )
-        kept[1].inc()
-        kept[2].inc()
-        kept[3].observe(0.0)
-
     def admit(scope: Scope) -> bytes | None:
         state = fastapi_app.state
         runtime = getattr(state, "runtime", None)
@@ -87,7 +72,10 @@ def edge_admission(fastapi_app) -> Callable[[Scope], bytes | None]:
         try:
             scope["state"]["ticket"] = admission.admit()
         except Overloaded as e:
-            count_refusal(state.metrics, scope["path"])
+            metrics, path = state.metrics, scope["path"]
+            metrics.child("errors", "overloaded").inc()
+            metrics.child("requests", path, "503").inc()
+            metrics.child("latency", path, "503").observe(0.0)
             return _overloaded_bytes(e.message, e.retry_after, runtime.version)
         return None
 
