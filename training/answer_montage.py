@@ -40,9 +40,7 @@ def answers(model: Predictor, images: np.ndarray, bust: Bust) -> np.ndarray:
     """
     from service.reconstruct import refine
 
-    scalp = grid_scalp(bust=bust)
-    valid = np.flatnonzero(scalp.mask.reshape(-1))
-    roots = scalp.roots.reshape(-1, 3)[valid].astype(np.float32)
+    valid, roots = _valid_roots(bust)
     out = []
     for lo in range(0, len(images), BATCH):
         positions, curvatures = model.mirror_averaged(images[lo : lo + BATCH])
@@ -63,12 +61,17 @@ def answers(model: Predictor, images: np.ndarray, bust: Bust) -> np.ndarray:
 
 def truths(ds: ShardDataset, bust: Bust) -> np.ndarray:
     """The test split's true strands at the valid 32×32 roots: (N, valid cells, 100, 3)."""
-    scalp = grid_scalp(bust=bust)
-    valid = np.flatnonzero(scalp.mask.reshape(-1))
-    roots = scalp.roots.reshape(-1, 3)[valid]
+    valid, roots = _valid_roots(bust)
     offsets = ds.offsets.astype(np.float32)  # (N, 100, 3, 32, 32)
     offsets = offsets.reshape(*offsets.shape[:3], -1).transpose(0, 3, 1, 2)[:, valid]
-    return offsets + roots[None, :, None, :].astype(np.float32)
+    return offsets + roots[None, :, None, :]
+
+
+def _valid_roots(bust: Bust) -> tuple[np.ndarray, np.ndarray]:
+    """The scalp grid's valid cells (flat indices) and their roots (V, 3) float32 metres."""
+    scalp = grid_scalp(bust=bust)
+    valid = np.flatnonzero(scalp.mask.reshape(-1))
+    return valid, scalp.roots.reshape(-1, 3)[valid].astype(np.float32)
 
 
 def median_hairstyles(error: np.ndarray, classes: np.ndarray) -> dict[int, int]:
