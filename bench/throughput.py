@@ -7,10 +7,12 @@
                                [--threads N] [--workers N] [--photo]
     python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
 
-`--burst`: N portrait requests sent at once (connections opened first, then released
-together), against the service with its default admission settings, once with
-`Expect: 100-continue` (the body follows the server's go-ahead) and once without; per N: the
-answers by status, their latencies (p50 / p99 / max), how many 503s carried Retry-After,
+`--burst`: N portrait requests sent at once (`bench.burst_client`: connections opened
+first, then every request started in one pass), against the service with its default
+admission settings, once with `Expect: 100-continue` (the body follows the server's
+go-ahead) and once without; per N: the answers by status, their latencies (p50 / p99 /
+max; "read": as the one client read the answer, "arrived": as the kernel received it at
+the client's socket, what N independent clients would see), how many 503s carried Retry-After,
 and /healthz latency polled during the burst; then the same bursts against
 `bench/refusing_server.py`, which answers every head at once on uvloop as uvicorn
 serves the service: the client's own floor.
@@ -48,6 +50,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from bench._common import model_dir, orientation_png, photo_jpeg, service
+from bench.burst_client import send_burst
 from hairnet.model_folder import PRECISIONS
 
 
@@ -213,21 +216,15 @@ class Prober:
         )
 
 
-def burst(url: str, n: int, strands: int, fmt: str, expect: bool, loop: str = "uvloop") -> None:
-    """N portrait requests at once; prints status counts and latencies.
+def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
+    """N portrait requests at once (`bench.burst_client`); prints status counts and both
+    latencies: as the client read the answer, and as it arrived at the client's socket.
 
-    One asyncio client thread: the N connections are opened first, then every request is
-    written in one go, and each latency runs from its write to the end of its answer. (A
-    thread per request spent the cores the service needs and timed its own scheduling.)
-    `loop`: the client's event loop, "uvloop" (the one uvicorn serves with, and the
-    cheaper for the client's hundreds of sockets) or "asyncio".
     `expect`: each request sends `Expect: 100-continue` and its body only after the
     `100 Continue` (as curl does for large uploads), so a refused request sends no body;
-    without it this one client writes all N bodies (≈ 100 KB each) before it reads, and
-    the refusals' latency is mostly its own writing.
+    without it this one client writes all N bodies (≈ 100 KB each) in one pass, and the
+    refusals' read latency is mostly its own writing.
     """
-    import asyncio
-
     host, port = url.removeprefix("http://").split(":")
     fields = {"strands": str(strands), "format": fmt}
     body, content_type = multipart(fields, "image", "p.jpg", photo_jpeg(), "image/jpeg")
@@ -237,74 +234,34 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool, loop: str = "u
         + ("Expect: 100-continue\r\n" if expect else "")
         + "\r\n"
     ).encode()
-
-    async def answer_of(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> bytes:
-        if not expect:
-            writer.write(head + body)
-        else:
-            writer.write(head)
-            first = await reader.readuntil(b"\r\n\r\n")
-            if not first.startswith(b"HTTP/1.1 100"):
-                return first + await reader.read()  # answered without the body
-            writer.write(body)
-        try:
-            await writer.drain()
-        except OSError:
-            pass  # refused at its headers: the server may close before the body is in
-        return await reader.read()  # Connection: close, so the answer ends at EOF
-
-    async def one(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> tuple:
-        t0 = time.monotonic()
-        try:
-            answer = await answer_of(reader, writer)
-        except (OSError, asyncio.IncompleteReadError) as e:
-            return (type(e).__name__, time.monotonic() - t0, None)
-        finally:
-            writer.close()
-        head_lines = answer.split(b"\r\n\r\n", 1)[0].decode("latin-1").split("\r\n")
-        if not head_lines[0].startswith("HTTP/"):
-            return ("no answer", time.monotonic() - t0, None)
-        headers = dict(line.lower().split(": ", 1) for line in head_lines[1:] if ": " in line)
-        status = int(head_lines[0].split()[1])
-        return (status, time.monotonic() - t0, headers.get("retry-after"))
-
-    async def run() -> tuple[list[tuple], float]:
-        conns = [await asyncio.open_connection(host, int(port)) for _ in range(n)]
-        t0 = time.monotonic()
-        results = await asyncio.gather(*(one(r, w) for r, w in conns))
-        return list(results), time.monotonic() - t0
-
-    factory = _loop_factory(loop)
-    with Prober(url) as probe, asyncio.Runner(loop_factory=factory) as runner:
-        results, wall = runner.run(run())
+    with Prober(url) as probe:
+        answers, wall = send_burst(host, int(port), head, body, n, expect)
     counts: dict = {}
-    for status, _, _ in results:
-        counts[status] = counts.get(status, 0) + 1
+    for a in answers:
+        counts[a.status] = counts.get(a.status, 0) + 1
     how = "Expect: 100-continue" if expect else "head and body in one write"
-    print(
-        f"burst of {n} ({strands} strands, {fmt}; {how}; {loop} client), "
-        f"all answered in {wall:.1f} s: {counts}"
-    )
+    print(f"burst of {n} ({strands} strands, {fmt}; {how}), all answered in {wall:.1f} s: {counts}")
     for status in sorted(counts, key=str):
-        lat = [1000 * r[1] for r in results if r[0] == status]
+        mine = [a for a in answers if a.status == status]
+        read = [1000 * a.latency_s for a in mine]
+        came = [1000 * a.arrival_s for a in mine if a.arrival_s is not None]
         extra = ""
         if status == 503:
-            with_retry = sum(1 for r in results if r[0] == 503 and r[2])
-            retry = sorted({int(r[2]) for r in results if r[0] == 503 and r[2]})
+            retry = sorted({int(a.retry_after) for a in mine if a.retry_after})
+            with_retry = sum(1 for a in mine if a.retry_after)
             extra = f", {with_retry} with Retry-After (values {retry[:6]})"
         print(
-            f"  {status}: {len(lat)}, latency p50 {np.percentile(lat, 50):.0f} ms, "
-            f"p99 {np.percentile(lat, 99):.0f} ms, max {max(lat):.0f} ms{extra}"
+            f"  {status}: {len(mine)}, read p50 {np.percentile(read, 50):.0f} ms, "
+            f"p99 {np.percentile(read, 99):.0f}, max {max(read):.0f}; "
+            + (
+                f"arrived p50 {np.percentile(came, 50):.0f} ms, "
+                f"p99 {np.percentile(came, 99):.0f}, max {max(came):.0f}"
+                if came
+                else "no arrival stamps"
+            )
+            + extra
         )
     print(f"  {probe.summary()}")
-
-
-def _loop_factory(loop: str) -> Callable | None:
-    if loop == "asyncio":
-        return None
-    import uvloop
-
-    return uvloop.new_event_loop
 
 
 @contextlib.contextmanager
@@ -392,10 +349,6 @@ def main() -> None:
     )
     p.add_argument("--burst", default=None, help="comma-separated N: N photo requests at once")
     p.add_argument("--hostile", action="store_true", help="with --burst: the hostile suite too")
-    p.add_argument(
-        "--client-loop", default="uvloop", choices=("uvloop", "asyncio"),
-        help="with --burst: the burst client's event loop",
-    )  # fmt: skip
     a = p.parse_args()
     folder = model_dir(a.model)
     if a.burst:
@@ -406,7 +359,7 @@ def main() -> None:
             burst(server.url, 4, a.strands, a.format, expect=True)  # warm
             for n in sizes:
                 for expect in (True, False):
-                    burst(server.url, n, a.strands, a.format, expect, a.client_loop)
+                    burst(server.url, n, a.strands, a.format, expect)
                     time.sleep(2)
             if a.hostile:
                 hostile(server.url)
@@ -414,7 +367,7 @@ def main() -> None:
         with refusing_server() as url:
             for n in sizes:
                 for expect in (True, False):
-                    burst(url, n, a.strands, a.format, expect, a.client_loop)
+                    burst(url, n, a.strands, a.format, expect)
         return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
