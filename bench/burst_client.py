@@ -9,7 +9,10 @@ unread, and that wait is the client's, not the server's. So every answer is time
         (`SO_TIMESTAMPNS` on the socket: the time stamped on the packet as it came in),
         which is what a client that had nothing else to do would have seen.
 
-The connections are opened first, then every request is started in one pass; the answer
+The connections are opened first (and given `settle_s` to be accepted: a server accepts
+hundreds of connections more slowly than one client opens them, and a head sent on a
+connection it has not yet accepted waits for that), then every request is started in one
+pass; the answer
 ends at EOF (the requests say `Connection: close`). With `expect` each request sends its
 head with `Expect: 100-continue` and its body only after `100 Continue`; a request answered
 before that sends no body.
@@ -70,10 +73,18 @@ def _answer(c: _Conn) -> Answer:
 
 
 def send_burst(
-    host: str, port: int, head: bytes, body: bytes, n: int, expect: bool, timeout_s: float = 120
+    host: str,
+    port: int,
+    head: bytes,
+    body: bytes,
+    n: int,
+    expect: bool,
+    settle_s: float = 0.0,
+    timeout_s: float = 120,
 ) -> tuple[list[Answer], float]:
     """N copies of one request (`head` ends with its blank line) sent at once.
 
+    settle_s : seconds between opening the last connection and the first write
     timeout_s : the answers still open then end with the status "timeout"
     returns : the answers in request order; the seconds until the last one ended
     """
@@ -85,6 +96,7 @@ def send_burst(
         s.setblocking(False)
         first = head if expect else head + body
         conns.append(_Conn(s, memoryview(first), body if expect else None))
+    time.sleep(settle_s)
     start = time.time_ns()  # the kernel's stamps are CLOCK_REALTIME, as time_ns
     for c in conns:
         c.t0_ns = time.time_ns()

@@ -8,7 +8,7 @@
     python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
 
 `--burst`: N portrait requests sent at once (`bench.burst_client`: connections opened
-first, then every request started in one pass), against the service with its default
+first and given `--settle` seconds to be accepted, then every request started in one pass), against the service with its default
 admission settings, once with `Expect: 100-continue` (the body follows the server's
 go-ahead) and once without; per N: the answers by status, their latencies (p50 / p99 /
 max; "read": as the one client read the answer, "arrived": as the kernel received it at
@@ -216,7 +216,7 @@ class Prober:
         )
 
 
-def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
+def burst(url: str, n: int, strands: int, fmt: str, expect: bool, settle_s: float = 0.0) -> None:
     """N portrait requests at once (`bench.burst_client`); prints status counts and both
     latencies: as the client read the answer, and as it arrived at the client's socket.
 
@@ -235,12 +235,15 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool) -> None:
         + "\r\n"
     ).encode()
     with Prober(url) as probe:
-        answers, wall = send_burst(host, int(port), head, body, n, expect)
+        answers, wall = send_burst(host, int(port), head, body, n, expect, settle_s)
     counts: dict = {}
     for a in answers:
         counts[a.status] = counts.get(a.status, 0) + 1
     how = "Expect: 100-continue" if expect else "head and body in one write"
-    print(f"burst of {n} ({strands} strands, {fmt}; {how}), all answered in {wall:.1f} s: {counts}")
+    print(
+        f"burst of {n} ({strands} strands, {fmt}; {how}; connections settled {settle_s:g} s), "
+        f"all answered in {wall:.1f} s: {counts}"
+    )
     for status in sorted(counts, key=str):
         mine = [a for a in answers if a.status == status]
         read = [1000 * a.latency_s for a in mine]
@@ -349,6 +352,11 @@ def main() -> None:
     )
     p.add_argument("--burst", default=None, help="comma-separated N: N photo requests at once")
     p.add_argument("--hostile", action="store_true", help="with --burst: the hostile suite too")
+    p.add_argument(
+        "--settle", type=float, default=0.0,
+        help="with --burst: seconds the opened connections are given to be accepted before "
+        "the requests are written (0: written at once, the accepting counted in)",
+    )  # fmt: skip
     a = p.parse_args()
     folder = model_dir(a.model)
     if a.burst:
@@ -359,7 +367,7 @@ def main() -> None:
             burst(server.url, 4, a.strands, a.format, expect=True)  # warm
             for n in sizes:
                 for expect in (True, False):
-                    burst(server.url, n, a.strands, a.format, expect)
+                    burst(server.url, n, a.strands, a.format, expect, a.settle)
                     time.sleep(2)
             if a.hostile:
                 hostile(server.url)
@@ -367,7 +375,7 @@ def main() -> None:
         with refusing_server() as url:
             for n in sizes:
                 for expect in (True, False):
-                    burst(url, n, a.strands, a.format, expect)
+                    burst(url, n, a.strands, a.format, expect, a.settle)
         return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
