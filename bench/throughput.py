@@ -8,14 +8,15 @@
     python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
 
 `--burst`: N portrait requests sent at once (`bench.burst_client`: connections opened
-first and given `--settle` seconds to be accepted, then every request started in one pass), against the service with its default
-admission settings, once with `Expect: 100-continue` (the body follows the server's
-go-ahead) and once without; per N: the answers by status, their latencies (p50 / p99 /
-max; "read": as the one client read the answer, "arrived": as the kernel received it at
-the client's socket, what N independent clients would see), how many 503s carried Retry-After,
-and /healthz latency polled during the burst; then the same bursts against
-`bench/refusing_server.py`, which answers every head at once on uvloop as uvicorn
-serves the service: the client's own floor.
+first and given `--settle` seconds to be accepted, then every request started in one
+pass), against the service with its default admission settings, once with
+`Expect: 100-continue` (the body follows the server's go-ahead) and once without; per N:
+the answers by status, their latencies (p50 / p99 / max; "read": as the one client read
+the answer, "arrived": as the kernel received it at the client's socket, what N
+independent clients would see), how many 503s carried Retry-After, and /healthz latency
+polled during the burst (from a process of its own: `bench.healthz_probe`); then the same
+bursts against `bench/refusing_server.py`, which answers every head at once on uvloop as
+uvicorn serves the service: the client's own floor.
 `--hostile`: the bad-input catalogue
 (tests/service/bad_inputs.py), slow-header connections and an oversized header, while
 /healthz is polled; its p50 / p99 / max.
@@ -40,6 +41,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import http.client
+import json
 import os
 import statistics
 import threading
@@ -167,43 +169,30 @@ def load(
 
 
 class Prober:
-    """Polls GET /healthz every 10 ms in a thread; latencies in seconds."""
+    """GET /healthz every 10 ms from its own process (`bench.healthz_probe`) while the
+    block runs; latencies in seconds."""
 
     def __init__(self, url: str):
-        self.host, port = url.removeprefix("http://").split(":")
-        self.port = int(port)
+        self.host, self.port = url.removeprefix("http://").split(":")
         self.latencies: list[float] = []
         self.failures = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        conn = http.client.HTTPConnection(self.host, self.port, timeout=30)
-        while not self._stop.is_set():
-            t0 = time.perf_counter()
-            try:
-                conn.request("GET", "/healthz")
-                r = conn.getresponse()
-                r.read()
-                ok = r.status == 200
-            except (OSError, http.client.HTTPException):
-                ok = False
-                conn.close()
-                conn = http.client.HTTPConnection(self.host, self.port, timeout=30)
-            if ok:
-                self.latencies.append(time.perf_counter() - t0)
-            else:
-                self.failures += 1
-            self._stop.wait(0.01)
-        conn.close()
 
     def __enter__(self) -> Prober:
-        self._thread.start()
+        import subprocess
+        import sys
+
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "bench.healthz_probe", self.host, self.port],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        self._proc.stdout.readline()  # "ready": it has probed once
         return self
 
     def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._thread.join()
+        self._proc.stdin.close()
+        result = json.loads(self._proc.stdout.readline())
+        self._proc.wait(30)
+        self.latencies, self.failures = result["latencies"], result["failures"]
 
     def summary(self) -> str:
         if not self.latencies:
