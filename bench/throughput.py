@@ -5,7 +5,7 @@
     python -m bench.throughput [--model DIR] [--precision fp32|int8] [--strands 1024]
                                [--seconds 4] [--rounds 3] [--clients 1,4,16]
                                [--threads N] [--workers N] [--photo]
-    python -m bench.throughput --burst 50,200,500 [--hostile]   # overload (issue 14)
+    python -m bench.throughput --burst 50,200,500 [--hostile] [--repeat 3]   # overload (#14)
 
 `--burst`: N portrait requests sent at once (`bench.burst_client`: connections opened
 first and given `--settle` seconds to be accepted, then every request started in one
@@ -205,9 +205,12 @@ class Prober:
         )
 
 
-def burst(url: str, n: int, strands: int, fmt: str, expect: bool, settle_s: float = 0.0) -> None:
+def burst(
+    url: str, n: int, strands: int, fmt: str, expect: bool, settle_s: float = 0.0
+) -> float | None:
     """N portrait requests at once (`bench.burst_client`); prints status counts and both
     latencies: as the client read the answer, and as it arrived at the client's socket.
+    Returns the 503s' arrival p50 in ms (None without 503s).
 
     `expect`: each request sends `Expect: 100-continue` and its body only after the
     `100 Continue` (as curl does for large uploads), so a refused request sends no body;
@@ -254,6 +257,24 @@ def burst(url: str, n: int, strands: int, fmt: str, expect: bool, settle_s: floa
             + extra
         )
     print(f"  {probe.summary()}")
+    came = [1000 * a.arrival_s for a in answers if a.status == 503 and a.arrival_s is not None]
+    return float(np.percentile(came, 50)) if came else None
+
+
+def burst_summary(service_p50: dict, floor_p50: dict) -> None:
+    """The 503s' arrival p50 of every repeat, service beside floor, per (N, way of sending)."""
+
+    def listed(xs: list) -> str:
+        return ", ".join("–" if x is None else f"{x:.0f}" for x in xs)
+
+    print("503 arrival p50 (ms) of each repeat: the service | the floor")
+    for (n, expect), values in service_p50.items():
+        how = "Expect" if expect else "one write"
+        within = sum(1 for x in values if x is not None and x <= 50)
+        print(
+            f"  {n:>4} {how:>9}: {listed(values)} | {listed(floor_p50.get((n, expect), []))}"
+            f"   (≤ 50 ms in {within} of {len(values)})"
+        )
 
 
 @contextlib.contextmanager
@@ -342,6 +363,10 @@ def main() -> None:
     p.add_argument("--burst", default=None, help="comma-separated N: N photo requests at once")
     p.add_argument("--hostile", action="store_true", help="with --burst: the hostile suite too")
     p.add_argument(
+        "--repeat", type=int, default=1,
+        help="with --burst: each burst this many times (in turn), the p50s summed up at the end",
+    )  # fmt: skip
+    p.add_argument(
         "--settle", type=float, default=0.0,
         help="with --burst: seconds the opened connections are given to be accepted before "
         "the requests are written (0: written at once, the accepting counted in)",
@@ -351,20 +376,24 @@ def main() -> None:
     if a.burst:
         sizes = list(map(int, a.burst.split(",")))
         env = {"HAIRNET_MODEL_DIR": str(folder), "HAIRNET_PRECISION": a.precision}
+        ways = [(n, expect) for _ in range(a.repeat) for n in sizes for expect in (True, False)]
+        service_p50: dict = {}
+        floor_p50: dict = {}
         with service(env) as server:
             print(f"model {folder} ({a.precision}), default admission settings")
             burst(server.url, 4, a.strands, a.format, expect=True)  # warm
-            for n in sizes:
-                for expect in (True, False):
-                    burst(server.url, n, a.strands, a.format, expect, a.settle)
-                    time.sleep(2)
+            for n, expect in ways:
+                p50 = burst(server.url, n, a.strands, a.format, expect, a.settle)
+                service_p50.setdefault((n, expect), []).append(p50)
+                time.sleep(2)
             if a.hostile:
                 hostile(server.url)
         print("the client's floor: the same bursts against bench/refusing_server.py")
         with refusing_server() as url:
-            for n in sizes:
-                for expect in (True, False):
-                    burst(url, n, a.strands, a.format, expect, a.settle)
+            for n, expect in ways:
+                p50 = burst(url, n, a.strands, a.format, expect, a.settle)
+                floor_p50.setdefault((n, expect), []).append(p50)
+        burst_summary(service_p50, floor_p50)
         return
     model_rate, pipe_rate = ceilings(
         folder, a.precision, a.strands, a.max_batch, a.threads, a.workers, a.format
