@@ -236,12 +236,14 @@ def burst(
         f"burst of {n} ({strands} strands, {fmt}; {how}; connections settled {settle_s:g} s), "
         f"all answered in {wall:.1f} s: {counts}"
     )
+    refused_p50 = None
     for status in sorted(counts, key=str):
         mine = [a for a in answers if a.status == status]
         read = [1000 * a.latency_s for a in mine]
         came = [1000 * a.arrival_s for a in mine if a.arrival_s is not None]
         extra = ""
         if status == 503:
+            refused_p50 = float(np.percentile(came, 50)) if came else None
             retry = sorted({int(a.retry_after) for a in mine if a.retry_after})
             with_retry = sum(1 for a in mine if a.retry_after)
             extra = f", {with_retry} with Retry-After (values {retry[:6]})"
@@ -257,8 +259,7 @@ def burst(
             + extra
         )
     print(f"  {probe.summary()}")
-    came = [1000 * a.arrival_s for a in answers if a.status == 503 and a.arrival_s is not None]
-    return float(np.percentile(came, 50)) if came else None
+    return refused_p50
 
 
 def burst_summary(service_p50: dict, floor_p50: dict) -> None:

@@ -15,7 +15,7 @@ BODY = b"x" * 300_000  # more than a socket takes in one send
 
 class _EchoLength(asyncio.Protocol):
     """Answers 200 with the body's length once it is all in; with Expect: 100-continue the
-    go-ahead comes first, and a head whose Expect is missing is refused with 417."""
+    go-ahead comes first, and a body sent before it is refused with 417."""
 
     def connection_made(self, transport: asyncio.Transport) -> None:
         self.transport, self.buffer, self.need = transport, b"", None
