@@ -103,9 +103,17 @@ RUN ?= runs/$(basename $(notdir $(CONFIG)))
 
 train: setup-dev  # one chunk of training, from the shipped model's weights (docs/TRAINING.md)
 	$(PY) -m training.train --config $(CONFIG) --init $(INIT) \
-	    --data_dir $(TRAIN_DATA) --out_dir $(RUN) \
+	    --data_dir $(TRAIN_DATA)$(if $(MIX),$(comma)$(MIX)) --out_dir $(RUN) \
 	    --lr $(LR) --min_lr 1e-6 --ema_decay $(EMA) \
+	    $(if $(MAX_HAIRSTYLES),--max_hairstyles $(MAX_HAIRSTYLES) --max_val_hairstyles \
+	    $(shell echo $$(( $(MAX_HAIRSTYLES) / 19 )))) \
 	    $(if $(MINUTES),--max_minutes $(MINUTES))  # MINUTES=60: the chunk's time budget
+# more shard folders mixed into TRAIN_DATA's hairstyles (comma-separated), each capped with
+# TRAIN_DATA at MAX_HAIRSTYLES training hairstyles (and a nineteenth of it for validation),
+# so the mix fits in RAM: three sets of 3,167 take what one set of 9,500 does (~16 GB)
+MIX ?=
+MAX_HAIRSTYLES ?=
+comma := ,
 # a fine-tuning rate: chunks restarted at the config's 2e-4 did not beat 1.2.0; at 8e-5
 # chunk 5's error rose for 1,500 steps before it fell, at 5e-5 chunk 6's average never did
 LR ?= 5e-5

@@ -143,6 +143,47 @@ class ShardDataset(Dataset):
         )
 
 
+class ShardSets(Dataset):
+    """Several shard folders' samples as one dataset: hairstyles of more than one generator
+    or seed mixed in one training (`TrainConfig.data_dir` lists them, comma-separated).
+
+    sets : ShardDatasets of the same split; the samples of sets[0] come first, then sets[1]'s…
+    A sample's "hairstyle" counts on across the sets, so it stays unique.
+    """
+
+    def __init__(self, sets: list[ShardDataset]):
+        if not sets:
+            raise ValueError("ShardSets needs at least one ShardDataset")
+        self.sets = sets
+        self.starts = np.cumsum([0] + [len(s) for s in sets])  # (len(sets) + 1,) first samples
+        self.first_hairstyles = np.cumsum([0] + [s.n_hairstyles for s in sets])[:-1]
+        self.n_hairstyles = int(sum(s.n_hairstyles for s in sets))
+
+    def __len__(self) -> int:
+        return int(self.starts[-1])
+
+    def __getitem__(self, key: int | tuple[int, bool]) -> dict[str, torch.Tensor]:
+        k, flip = key if isinstance(key, tuple) else (key, False)
+        if not 0 <= k < len(self):
+            raise IndexError(f"sample {k} of {len(self)}")
+        i = int(np.searchsorted(self.starts, k, side="right")) - 1
+        sample = self.sets[i][(int(k - self.starts[i]), flip)]
+        sample["hairstyle"] = sample["hairstyle"] + int(self.first_hairstyles[i])
+        return sample
+
+    def describe(self) -> str:
+        return " + ".join(s.describe() for s in self.sets)
+
+
+def open_shards(
+    roots: str, split: str, val_fraction: float, max_hairstyles: int | None
+) -> ShardDataset | ShardSets:
+    """One split of one shard folder, or of several ("a,b,c"; `max_hairstyles` caps each)."""
+    folders = [r.strip() for r in roots.split(",") if r.strip()]
+    sets = [ShardDataset(r, split, val_fraction, max_hairstyles) for r in folders]
+    return sets[0] if len(sets) == 1 else ShardSets(sets)
+
+
 def image_to_float(image: torch.Tensor) -> torch.Tensor:
     """(B, 3, 256, 256) uint8 → float32 in [0, 1] (SPEC §5)."""
     return image.float().div_(255.0)

@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import EpochSampler, ShardDataset, image_to_float, make_loader
+from .data import EpochSampler, ShardDataset, ShardSets, image_to_float, make_loader, open_shards
 from .losses import HairLoss
 from .model import HairNet, ModelConfig
 from .onnx_weights import from_model_folder, load_onnx_weights, model_config
@@ -77,10 +77,12 @@ MODEL_KEYS = tuple(f.name for f in fields(ModelConfig))
 @dataclass
 class TrainConfig:
     # data
-    data_dir: str = "data/train"  # shard folder (docs/ARCHITECTURE.md)
+    # shard folder (docs/ARCHITECTURE.md), or several comma-separated: their hairstyles mixed
+    data_dir: str = "data/train"
     init: str = ""  # model folder whose ONNX weights start a new run ("" = random init)
     val_fraction: float = 0.05  # share of hairstyles held out, by seed hash
-    max_hairstyles: int = 0  # 0 = all; else load only the first N of each split
+    max_hairstyles: int = 0  # 0 = all; else load only the first N of each split and folder
+    max_val_hairstyles: int = 0  # 0 = as max_hairstyles; a cap of the validation split alone
     flip: bool = True  # mirror x ↔ −x augmentation, half the samples (in the workers)
     num_workers: int = 1  # DataLoader workers (data is in RAM: one is plenty)
     # model (→ ModelConfig; see its comments)
@@ -230,8 +232,11 @@ def autocast(cfg: TrainConfig):
 
 
 @torch.no_grad()
-def evaluate(model: HairNet, criterion: HairLoss, data: ShardDataset, cfg: TrainConfig) -> dict:
-    """Loss and position error in metres on the first eval_samples validation samples.
+def evaluate(
+    model: HairNet, criterion: HairLoss, data: ShardDataset | ShardSets, cfg: TrainConfig
+) -> dict:
+    """Loss and position error in metres on eval_samples validation samples, spread evenly
+    over the split (the same ones every time; every mixed-in folder gets its share).
 
     pos_err : mean distance of predicted and true points (valid cells, all 100 points);
     pos_err_visible / pos_err_invisible : the same over visible / invisible points.
@@ -241,8 +246,9 @@ def evaluate(model: HairNet, criterion: HairLoss, data: ShardDataset, cfg: Train
     sums: dict[str, float] = {}
     counts = {"vis": 0.0, "inv": 0.0}
     mask = criterion.mask  # (32, 32) bool
+    spread = np.linspace(0, len(data) - 1, n).round().astype(int)  # (n,) distinct samples
     for lo in range(0, n, cfg.batch_size):
-        idx = range(lo, min(n, lo + cfg.batch_size))
+        idx = spread[lo : lo + cfg.batch_size]
         batch = to_device(
             torch.utils.data.default_collate([data[i] for i in idx]), cfg.device, cfg.channels_last
         )
@@ -322,8 +328,9 @@ def train(cfg: TrainConfig, resume: bool = False, overrides: dict | None = None)
 
     # -------------------------------------------------------------- data
     max_h = cfg.max_hairstyles or None
-    train_data = ShardDataset(cfg.data_dir, "train", cfg.val_fraction, max_h)
-    val_data = ShardDataset(cfg.data_dir, "val", cfg.val_fraction, max_h) if master else None
+    max_val = cfg.max_val_hairstyles or max_h
+    train_data = open_shards(cfg.data_dir, "train", cfg.val_fraction, max_h)
+    val_data = open_shards(cfg.data_dir, "val", cfg.val_fraction, max_val) if master else None
     sampler = EpochSampler(len(train_data), cfg.seed, rank, world, flip=cfg.flip)
     loader = make_loader(train_data, cfg.batch_size, sampler, cfg.num_workers)
     steps_per_epoch = sampler.per_rank // cfg.batch_size

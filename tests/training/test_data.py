@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from training.data import EpochSampler, ShardDataset, mirror, split_of
+from training.data import EpochSampler, ShardDataset, ShardSets, mirror, open_shards, split_of
+
+from .conftest import write_fake_shards
 
 
 def test_split_is_by_hairstyle_and_deterministic(shards):
@@ -27,6 +29,21 @@ def test_sample_layout(shards):
     with np.load(sorted(shards.glob("shard-*.npz"))[0]) as f:
         stored = f["visibility"][1, 1]  # hairstyle 1, view 1 = sample 3
     assert np.array_equal(s["visibility"].numpy(), stored.transpose(2, 0, 1))
+
+
+def test_mixed_folders_are_one_dataset_capped_per_folder(shards, tmp_path):
+    other = write_fake_shards(tmp_path / "other", n_hairstyles=6, seed=7)
+    mixed = open_shards(f"{shards}, {other}", "all", 0.05, max_hairstyles=5)
+    assert isinstance(mixed, ShardSets)
+    assert [s.n_hairstyles for s in mixed.sets] == [5, 5] and len(mixed) == 20
+    first, second = ShardDataset(shards, "all"), ShardDataset(other, "all")
+    # sample 9 is the first folder's last (hairstyle 4, view 1); 10 the second folder's first
+    assert torch.equal(mixed[9]["image"], first[9]["image"])
+    assert torch.equal(mixed[(10, True)]["offsets"], second[(0, True)]["offsets"])
+    assert [int(mixed[k]["hairstyle"]) for k in (9, 10, 19)] == [4, 5, 9]
+    with pytest.raises(IndexError):
+        mixed[20]
+    assert isinstance(open_shards(str(shards), "all", 0.05, None), ShardDataset)
 
 
 def test_unknown_split_refused(shards):
