@@ -35,6 +35,27 @@ def data_source(meta: dict) -> str:
     return f"generator v{version}"
 
 
+def training_sets(data_dir: str | None, cfg: dict, meta: dict) -> str:
+    """The training set as the card's table names it: one shard folder (`meta` is its
+    meta.json), or several mixed ("a,b,c", each folder's meta read here) with the cap
+    that took the first `max_hairstyles` training hairstyles of each."""
+    folders = [f for f in (data_dir or "").split(",") if f]
+    if len(folders) <= 1:
+        recipe = meta.get("recipe", {})
+        return (
+            f"`{data_dir}`: seed {recipe.get('seed')}, {meta.get('shards', '?')} shards × "
+            f"{recipe.get('shard_size', '?')} hairstyles × {recipe.get('views', '?')} views, "
+            f"{data_source(meta)}"
+        )
+    parts = []
+    for folder in folders:
+        m = _meta(folder)
+        parts.append(f"`{folder}` ({data_source(m)}, seed {m.get('recipe', {}).get('seed')})")
+    cap = cfg.get("max_hairstyles") or 0
+    each = f"the first {cap:,} training hairstyles of each" if cap else "all of each"
+    return "mixed: " + ", ".join(parts) + f"; {each}"
+
+
 def card(
     model: Path,
     eval_dir: Path,
@@ -71,7 +92,6 @@ def card(
     fp32 = sum(v for k, v in sizes.items() if not k.startswith("int8/") and k.endswith(".onnx"))
     int8 = sum(v for k, v in sizes.items() if k.startswith("int8/"))
     hours = (tr.get("train_seconds") or 0) / 3600
-    recipe = train_meta.get("recipe", {})
     lines = [
         f"# Model card: {info['name']} {info.get('version', '')}",
         "",
@@ -99,10 +119,7 @@ def card(
         "|---|---|",
         "| data | the project's procedural hair generator (`training.synth`, no real hair "
         "database is reachable here) |",
-        f"| training set | `{tr.get('data_dir')}`: seed {recipe.get('seed')}, "
-        f"{train_meta.get('shards', '?')} shards × {recipe.get('shard_size', '?')} hairstyles"
-        f" × {recipe.get('views', '?')} views, {data_source(train_meta)}"
-        " |",
+        f"| training set | {training_sets(tr.get('data_dir'), cfg, train_meta)} |",
         f"| test set | `{test_data}`: seed {test_meta.get('recipe', {}).get('seed')}, "
         f"{test_meta.get('recipe', {}).get('count')} hairstyles × "
         f"{test_meta.get('recipe', {}).get('views')} views, never seen in training |",
