@@ -85,7 +85,9 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # (chunks 15–16, not shipped: no gain by step 1,000 at 5e-5, −0.09% at 2e-5); seed 12 of
 # generator 5 (curls that take their length from the strand, docs/TRAINING.md: chunk 18,
 # 1.12.0, ~1.1 passes; chunk 19, 1.13.0, a second pass); seed 13 (chunk 20, 1.14.0, ~1.2
-# passes); seed 14 (chunk 21, 1.15.0, ~1.2 passes).
+# passes); seed 14 (chunk 21, 1.15.0, ~1.2 passes); seed 14 mixed with generator 4's seed 11
+# and v5's seed 13 (chunk 22, MIX below, not shipped: v5's split worse in front); seed 15
+# made for the next.
 SEED ?= 14
 GENERATOR ?= 5
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
