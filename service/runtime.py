@@ -13,6 +13,7 @@ import logging
 import time
 from dataclasses import dataclass, field, fields, replace
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,8 @@ from .schemas import DEFAULT_STRANDS
 from .settings import Settings
 
 log = logging.getLogger("hairnet.service")
+# a 256-px copy of tests/data/grace_hopper.jpg (U.S. Navy photograph, public domain)
+WARMUP_PHOTO = Path(__file__).parent / "preprocess" / "warmup_portrait.jpg"
 
 
 def refine_params(settings: Settings) -> RefineParams:
@@ -143,7 +146,8 @@ class Runtime:
     async def warm_up(self) -> None:
         """One batch through the batcher at the default density, one run through every
         session, the reconstruction and fitting kernels (first runs are slow), the view
-        estimate's silhouette bank and the preprocessing's sessions (loaded, not run)."""
+        estimate's silhouette bank, the preprocessing's sessions, and one photo through the
+        preprocessing (a process's first decode, detection and mask took ~0.3 s more)."""
         t0 = time.perf_counter()
         grid = self.grids(DEFAULT_STRANDS)
         image = np.zeros(IMAGE_SHAPE, np.float32)
@@ -158,6 +162,7 @@ class Runtime:
         await run(fit.warm_up)
         await run(view_estimate.warm_up, self.model.bust)  # silhouette bank
         await run(self._load_preprocess_sessions)
+        await run(self._warm_photo)
         log.info("warm-up took %.0f ms", 1000 * (time.perf_counter() - t0))
 
     async def stop(self) -> None:
@@ -170,6 +175,21 @@ class Runtime:
             await self.pools.close(timeout=self.settings.drain_timeout_s)
         if self.preprocess_sessions is not None:
             self.preprocess_sessions.clear()
+
+    def _warm_photo(self) -> None:
+        """One portrait (`WARMUP_PHOTO`) prepared as a request's upload is: the first JPEG
+        decode, face detection and hair mask of a process are slow (lazy imports, the
+        sessions' first runs), and without this the first user pays for them. A failure
+        is logged; the photos that need what failed are answered as they would be."""
+        from .flow import prepare
+
+        try:
+            prepare.prepare(
+                WARMUP_PHOTO.read_bytes(), None, "photo", self.settings, False,
+                sessions=self.preprocess_sessions,
+            )  # fmt: skip
+        except Exception as exc:  # a warm-up never stops the start
+            log.warning("preprocessing warm-up: %s", exc)
 
     def _load_preprocess_sessions(self) -> None:
         """The built-in preprocessing models' sessions, so the first photo does not pay for

@@ -130,3 +130,29 @@ def test_photos_are_traced_twice_by_default(client, make_client, portrait):
     assert np.array_equal(photo_default, photo_always)
     assert np.array_equal(oriented_default, oriented_never)
     assert not np.array_equal(oriented_default, oriented_twice)
+
+
+def test_warm_up_runs_a_photo_through_the_preprocessing(make_client, monkeypatch):
+    from service.flow import prepare
+
+    real, prepared = prepare.prepare, []
+
+    def recorded(data, mask, kind, *args, **kwargs):
+        prepared.append((kind, real(data, mask, kind, *args, **kwargs)))
+        return prepared[-1][1]
+
+    monkeypatch.setattr(prepare, "prepare", recorded)
+    with make_client(warmup=True) as c:
+        assert c.get("/readyz").status_code == 200
+    (kind, result), *_ = prepared
+    assert kind == "photo" and len(prepared) == 1
+    assert result.timings["preprocess.mask"] > 0  # a face was found: the whole chain ran
+
+
+def test_a_failed_photo_warm_up_does_not_stop_the_start(make_client, monkeypatch, tmp_path, caplog):
+    from service import runtime
+
+    monkeypatch.setattr(runtime, "WARMUP_PHOTO", tmp_path / "missing.jpg")
+    with make_client(warmup=True) as c:
+        assert c.get("/readyz").status_code == 200
+    assert "preprocessing warm-up" in caplog.text
