@@ -87,8 +87,9 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # 1.12.0, ~1.1 passes; chunk 19, 1.13.0, a second pass); seed 13 (chunk 20, 1.14.0, ~1.2
 # passes); seed 14 (chunk 21, 1.15.0, ~1.2 passes); seed 14 mixed with generator 4's seed 11
 # and v5's seed 13 (chunk 22, MIX below, not shipped: v5's split worse in front); seed 15
-# made for the next.
-SEED ?= 14
+# mixed with v5's 14 and 13 and v4's 11, a quarter each (chunk 23, 1.16.0, from chunk
+# 22's candidate).
+SEED ?= 15
 GENERATOR ?= 5
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 # the weights a chunk starts from: an exported model folder (its lineage goes on)
