@@ -88,8 +88,8 @@ data: setup-dev   # the fixed test splits (generator v2 clean and photo-made, v3
 # passes); seed 14 (chunk 21, 1.15.0, ~1.2 passes); seed 14 mixed with generator 4's seed 11
 # and v5's seed 13 (chunk 22, MIX below, not shipped: v5's split worse in front); seed 15
 # mixed with v5's 14 and 13 and v4's 11, a quarter each (chunk 23, 1.16.0, from chunk
-# 22's candidate).
-SEED ?= 15
+# 22's candidate); seed 16 mixed with v5's 15 and 14 and v4's 11 (chunk 24, 1.17.0).
+SEED ?= 16
 GENERATOR ?= 5
 TRAIN_DATA ?= data/train-v$(GENERATOR)-s$(SEED)
 # the weights a chunk starts from: an exported model folder (its lineage goes on)
